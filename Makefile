@@ -1,0 +1,31 @@
+# wsn-fusion: `make demo` (set-up + main demo), `make test` (the suite), `make bench`.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.setup-stamp
+PACKAGES := src/wsn_fusion_ros src/people_detector src/wsn_ranging_driver
+PACKAGE_FILES := requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py $(p)/setup.cfg)
+
+.PHONY: setup demo test bench clean
+
+setup: $(STAMP)
+
+$(STAMP): $(PACKAGE_FILES)
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 2; }
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PACKAGES),-e $(p))
+	touch $(STAMP)
+
+demo: setup
+	$(PY) -m wsn_fusion_ros.demo --output-dir out/demo
+
+test: setup
+	$(PY) -m pytest -q test
+
+bench: setup
+	$(PY) bench/run.py --output BENCHMARKS.md
+
+clean:
+	rm -rf $(VENV) out build install log

@@ -1,0 +1,107 @@
+"""The `camera/detections` wire layout: person boxes as a sensor_msgs/PointCloud2.
+
+One cloud per processed frame, one point per person, float32 fields `u`, `v` (box centre, pixels),
+`width`, `height` (pixels) and `score`. A cloud of width 0 says "frame processed, nobody found".
+The functions take the message classes as an argument, so the same code serves rclpy messages
+(`sensor_msgs.msg`) and rosbags messages (a typestore's `types`), and imports no ROS library.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, Iterable
+
+import numpy as np
+
+FIELD_NAMES = ("u", "v", "width", "height", "score")
+POINT_DTYPE = np.dtype([(name, "<f4") for name in FIELD_NAMES])
+FLOAT32 = 7  # sensor_msgs/PointField.FLOAT32
+
+
+@dataclass(frozen=True)
+class Box:
+    """A person box in pixels: centre (u, v), size (width, height) and detector score."""
+
+    u: float
+    v: float
+    width: float
+    height: float
+    score: float = 1.0
+
+    @classmethod
+    def from_corner(cls, x: float, y: float, width: float, height: float, score: float = 1.0) -> "Box":
+        """Box from its top-left corner (MOTChallenge / OpenCV convention)."""
+        return cls(x + width / 2.0, y + height / 2.0, width, height, score)
+
+    @property
+    def corner(self) -> tuple[float, float]:
+        """Top-left corner (x, y) in pixels."""
+        return self.u - self.width / 2.0, self.v - self.height / 2.0
+
+
+class DetectionsFormatError(ValueError):
+    """A PointCloud2 that does not carry the detections layout."""
+
+
+def rclpy_types() -> Any:
+    """Message classes of the rclpy message packages (imported lazily: the core imports no ROS)."""
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    return SimpleNamespace(PointCloud2=PointCloud2, PointField=PointField)
+
+
+def rosbags_types(typestore: Any) -> Any:
+    """Message classes of a rosbags typestore."""
+    return SimpleNamespace(
+        PointCloud2=typestore.types["sensor_msgs/msg/PointCloud2"],
+        PointField=typestore.types["sensor_msgs/msg/PointField"],
+    )
+
+
+def encode(boxes: Iterable[Box], header: Any, types: Any) -> Any:
+    """PointCloud2 (of the given message classes) carrying `boxes`, with `header` as given."""
+    points = np.array(
+        [(b.u, b.v, b.width, b.height, b.score) for b in boxes], dtype=POINT_DTYPE
+    )
+    fields = [
+        types.PointField(name=name, offset=4 * i, datatype=FLOAT32, count=1)
+        for i, name in enumerate(FIELD_NAMES)
+    ]
+    data = np.frombuffer(points.tobytes(), dtype=np.uint8)
+    if not _is_rosbags(types):
+        data = data.tobytes()
+    return types.PointCloud2(
+        header=header,
+        height=1,
+        width=len(points),
+        fields=fields,
+        is_bigendian=False,
+        point_step=POINT_DTYPE.itemsize,
+        row_step=POINT_DTYPE.itemsize * len(points),
+        data=data,
+        is_dense=True,
+    )
+
+
+def decode(cloud: Any) -> list[Box]:
+    """Boxes of a detections PointCloud2 (rclpy or rosbags message); raises DetectionsFormatError."""
+    count = int(cloud.width) * int(cloud.height)
+    if count == 0:
+        return []
+    offsets = {f.name: int(f.offset) for f in cloud.fields if int(f.datatype) == FLOAT32}
+    missing = [name for name in FIELD_NAMES if name not in offsets]
+    if missing:
+        raise DetectionsFormatError(f"detections cloud lacks float32 field(s) {', '.join(missing)}")
+    step = int(cloud.point_step)
+    raw = bytes(cloud.data)
+    if step < 4 or len(raw) < count * step:
+        raise DetectionsFormatError(f"detections cloud has {len(raw)} bytes, needs {count} x {step}")
+    endian = ">" if cloud.is_bigendian else "<"
+    dtype = np.dtype({"names": list(offsets), "formats": [endian + "f4"] * len(offsets),
+                      "offsets": list(offsets.values()), "itemsize": step})
+    points = np.frombuffer(raw, dtype=dtype, count=count)
+    return [Box(*(float(p[name]) for name in FIELD_NAMES)) for p in points]
+
+
+def _is_rosbags(types: Any) -> bool:
+    return types.PointCloud2.__module__.startswith("rosbags")

@@ -1,0 +1,1 @@
+"""wsn_fusion_ros."""

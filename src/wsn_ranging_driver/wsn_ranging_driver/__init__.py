@@ -1,0 +1,1 @@
+"""wsn_ranging_driver."""
