@@ -8,7 +8,7 @@ from std_msgs.msg import Header
 
 from people_detector import detections
 
-BOXES = [detections.Box(320.5, 240.25, 60.0, 150.0, 0.9), detections.Box(10, 20, 5, 8, 0.1)]
+BOXES = [detections.Box(320.5, 240.25, 60.0, 150.0, 0.75), detections.Box(10, 20, 5, 8, 0.125)]
 
 
 def test_rclpy_round_trip_through_cdr():
