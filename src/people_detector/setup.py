@@ -15,13 +15,15 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
-    install_requires=["setuptools"],
+    install_requires=["setuptools", "numpy", "opencv-python-headless>=4.10,<5", "PyYAML"],
     zip_safe=True,
     description="Person bounding boxes from camera frames (HOG people detector) published as PointCloud2 detections.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-
+            "people_detector = people_detector.detector_node:main",
+            "video_source = people_detector.video_source_node:main",
+            "detect_video = people_detector.detect_video:main",
         ],
     },
 )
