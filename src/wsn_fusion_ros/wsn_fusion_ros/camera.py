@@ -1,0 +1,116 @@
+"""The one pinhole camera model: projection (Eq. 14-16), back-projection (Eq. 17-18), distortion.
+
+Extrinsics are given as the camera optical frame's pose in the world (WSN) frame: its origin and
+the quaternion (x, y, z, w) rotating optical-frame vectors into the world. The optical frame is the
+ROS one: z forward, x right, y down. Intrinsics come from sensor_msgs/CameraInfo K and D
+(plumb_bob / rational_polynomial coefficients as OpenCV orders them).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Intrinsics A (=K), distortion D, and the optical frame's pose in the world."""
+
+    K: np.ndarray
+    D: np.ndarray
+    position: np.ndarray
+    world_from_optical: np.ndarray
+
+    @classmethod
+    def from_pose(
+        cls,
+        K: Sequence[float] | np.ndarray,
+        D: Sequence[float] | np.ndarray,
+        position: Sequence[float],
+        orientation_xyzw: Sequence[float],
+    ) -> "CameraModel":
+        """Camera from 3x3 (or row-major 9) K, distortion D, position (m) and quaternion (x, y, z, w)."""
+        rotation = Rotation.from_quat(np.asarray(orientation_xyzw, dtype=float)).as_matrix()
+        return cls(
+            K=np.asarray(K, dtype=float).reshape(3, 3),
+            D=np.asarray(D, dtype=float).ravel(),
+            position=np.asarray(position, dtype=float),
+            world_from_optical=rotation,
+        )
+
+    def with_intrinsics(self, K: Sequence[float], D: Sequence[float]) -> "CameraModel":
+        """The same pose with intrinsics from a CameraInfo (K row-major, D)."""
+        return replace(self, K=np.asarray(K, dtype=float).reshape(3, 3),
+                       D=np.asarray(D, dtype=float).ravel())
+
+    @property
+    def R(self) -> np.ndarray:
+        """Rotation world -> camera of the extrinsic matrix [R|t] (Eq. 16)."""
+        return self.world_from_optical.T
+
+    @property
+    def t(self) -> np.ndarray:
+        """Translation of [R|t] (Eq. 16): the world origin in camera coordinates."""
+        return -self.R @ self.position
+
+    @property
+    def focal_length(self) -> float:
+        """Mean focal length f of Eq. 15, pixels."""
+        return float(0.5 * (self.K[0, 0] + self.K[1, 1]))
+
+    def project(self, point_world: np.ndarray) -> tuple[np.ndarray, float]:
+        """Eq. 14: lambda p_C = A [R|t] p_W; returns the pixel (u, v) and lambda (depth, m)."""
+        homogeneous = self.K @ (self.R @ np.asarray(point_world, dtype=float) + self.t)
+        lam = float(homogeneous[2])
+        return homogeneous[:2] / lam, lam
+
+    def back_project(self, pixel: Sequence[float], lam: float) -> np.ndarray:
+        """Eq. 17-18: the world point seen at `pixel` with homogeneous scale `lam`.
+
+        Solves (A R) p_W = lambda p_C - A t by the normal equation of Eq. 18 (least squares).
+        """
+        AR = self.K @ self.R
+        rhs = lam * np.array([pixel[0], pixel[1], 1.0]) - self.K @ self.t
+        return np.linalg.lstsq(AR, rhs, rcond=None)[0]
+
+    def projection_jacobian(self, point_world: np.ndarray) -> np.ndarray:
+        """2x3 Jacobian d(u, v)/d p_W of the projection at a world point."""
+        p_cam = self.R @ np.asarray(point_world, dtype=float) + self.t
+        X, Y, Z = p_cam
+        fx, fy = self.K[0, 0], self.K[1, 1]
+        d_pixel_d_cam = np.array([[fx / Z, 0.0, -fx * X / Z**2], [0.0, fy / Z, -fy * Y / Z**2]])
+        return d_pixel_d_cam @ self.R
+
+    def image_plane_direction(self) -> np.ndarray:
+        """Unit vector in the world (x, y) plane along the image's horizontal axis (optical x)."""
+        axis = self.world_from_optical[:2, 0]
+        return axis / np.linalg.norm(axis)
+
+    def undistort(self, pixel: Sequence[float]) -> np.ndarray:
+        """Pixel with lens distortion D removed, in the same (ideal pinhole) pixel coordinates."""
+        if not np.any(self.D):
+            return np.asarray(pixel, dtype=float)
+        points = np.asarray(pixel, dtype=np.float64).reshape(1, 1, 2)
+        return cv2.undistortPoints(points, self.K, self.D, P=self.K).reshape(2)
+
+    def distort(self, pixel: Sequence[float]) -> np.ndarray:
+        """Inverse of `undistort`: where an ideal pinhole pixel appears through the lens."""
+        if not np.any(self.D):
+            return np.asarray(pixel, dtype=float)
+        normalized = np.linalg.solve(self.K, np.array([pixel[0], pixel[1], 1.0]))
+        rays = normalized.reshape(1, 1, 3)
+        image, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), self.K, self.D)
+        return image.reshape(2)
+
+
+def look_at_orientation(position: Sequence[float], target: Sequence[float]) -> np.ndarray:
+    """Quaternion (x, y, z, w) of an optical frame at `position` looking at `target`, image x level."""
+    forward = np.asarray(target, dtype=float) - np.asarray(position, dtype=float)
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    return Rotation.from_matrix(np.column_stack([right, down, forward])).as_quat()

@@ -1,0 +1,35 @@
+"""Shared command-line behaviour: known errors end in one line and exit code 2, no traceback."""
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Callable, Sequence
+
+from .bagio import BagError
+from .params import ParamError
+
+EXPECTED_ERRORS: tuple[type[Exception], ...] = (ParamError, BagError, OSError, ValueError,
+                                                RuntimeError)
+
+
+def run(prog: str, body: Callable[[], int | None]) -> int:
+    """Run a command body; expected errors print `prog: error: ...` and return 2."""
+    try:
+        return body() or 0
+    except KeyboardInterrupt:
+        return 130
+    except EXPECTED_ERRORS as error:
+        print(f"{prog}: error: {str(error).splitlines()[0] if str(error) else error!r}",
+              file=sys.stderr)
+        return 2
+
+
+def parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """An ArgumentParser whose usage errors also exit 2 with one line."""
+    return argparse.ArgumentParser(prog=prog, description=description)
+
+
+def strip_ros_args(argv: Sequence[str]) -> list[str]:
+    """Command-line arguments without a trailing `--ros-args ...` block."""
+    argv = list(argv)
+    return argv[: argv.index("--ros-args")] if "--ros-args" in argv else argv

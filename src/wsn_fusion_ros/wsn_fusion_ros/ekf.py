@@ -1,0 +1,32 @@
+"""The EKF measurement update (Eq. 3-6), with the Joseph form of Eq. 6 and chi-square gating."""
+import numpy as np
+
+
+def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """S = H P H^T + R (Eq. 3)."""
+    return H @ P @ H.T + R
+
+
+def mahalanobis_squared(innovation: np.ndarray, S: np.ndarray) -> float:
+    """Squared Mahalanobis distance y^T S^-1 y of an innovation y, chi-square distributed."""
+    return float(innovation @ np.linalg.solve(S, innovation))
+
+
+def update(
+    x: np.ndarray, P: np.ndarray, innovation: np.ndarray, H: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """EKF update: gain K (Eq. 4), state (Eq. 5) and covariance in Joseph form.
+
+    The Joseph form (I - K H) P (I - K H)^T + K R K^T equals Eq. 6 for the optimal gain but stays
+    symmetric positive definite under rounding, which matters over long runs.
+    """
+    S = innovation_covariance(P, H, R)
+    K = np.linalg.solve(S, H @ P).T
+    I_KH = np.eye(len(x)) - K @ H
+    P_new = I_KH @ P @ I_KH.T + K @ R @ K.T
+    return x + K @ innovation, 0.5 * (P_new + P_new.T)
+
+
+def passes_gate(distance_squared: float, threshold: float) -> bool:
+    """Chi-square gate on a squared Mahalanobis distance; a threshold <= 0 disables gating."""
+    return threshold <= 0.0 or distance_squared <= threshold

@@ -1,0 +1,34 @@
+"""Constant-velocity motion model of the tag: state x = (s_x, v_x, s_y, v_y), metres and m/s (Eq. 8)."""
+import numpy as np
+
+STATE_DIM = 4
+POSITION_INDEX = (0, 2)
+
+
+def transition_matrix(dt: float) -> np.ndarray:
+    """F of Eq. 9 for a time step of `dt` seconds."""
+    block = np.array([[1.0, dt], [0.0, 1.0]])
+    return np.kron(np.eye(2), block)
+
+
+def process_noise(dt: float, q: float) -> np.ndarray:
+    """Q of Eq. 10: white-acceleration noise of intensity `q` (m^2/s^3) over `dt` seconds, per axis."""
+    block = q * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+    return np.kron(np.eye(2), block)
+
+
+def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """EKF predict, Eq. 2 and 7: x = F x, P = F P F^T + Q."""
+    F = transition_matrix(dt)
+    return F @ x, F @ P @ F.T + process_noise(dt, q)
+
+
+def position(x: np.ndarray) -> np.ndarray:
+    """The (s_x, s_y) part of a state vector."""
+    return x[list(POSITION_INDEX)]
+
+
+def position_covariance(P: np.ndarray) -> np.ndarray:
+    """The 2x2 (s_x, s_y) block of a state covariance."""
+    idx = list(POSITION_INDEX)
+    return P[np.ix_(idx, idx)]

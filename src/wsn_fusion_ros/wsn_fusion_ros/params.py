@@ -1,0 +1,268 @@
+"""Fusion parameters: one schema shared by `evaluate`, `simulate` and `fusion_node`.
+
+A parameters file is a ROS 2 params YAML (`<node name or /**>: ros__parameters: {...}`); nested
+maps are flattened to dotted names as ROS does (`anchors.anchor_1`, `camera.position`). Every
+value is checked against the schema; an error names the parameter in one line.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import yaml
+
+NODE_NAME = "fusion_node"
+ANCHOR_PREFIX = "anchors."
+MODES = ("paper", "sequential")
+CAMERA_MEASUREMENTS = ("paper", "image_plane")
+STARTS = ("multilateration", "fixed")
+
+
+class ParamError(ValueError):
+    """A parameter that is missing, unknown or invalid; the message starts with its name."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter: its type, default, unit-bearing description and optional check."""
+
+    name: str
+    kind: type
+    default: Any
+    description: str
+    check: Callable[[Any], str | None] | None = None
+    length: int | None = None
+
+
+def _positive(value: float) -> str | None:
+    return None if value > 0 else "must be > 0"
+
+
+def _non_negative(value: float) -> str | None:
+    return None if value >= 0 else "must be >= 0"
+
+
+def _one_of(options: tuple[str, ...]) -> Callable[[Any], str | None]:
+    return lambda value: None if value in options else f"must be one of {', '.join(options)}"
+
+
+def _unit_quaternion(value: list[float]) -> str | None:
+    return None if abs(np.linalg.norm(value) - 1.0) < 1e-3 else "must be a unit quaternion (x, y, z, w)"
+
+
+SCHEMA: tuple[ParamSpec, ...] = (
+    ParamSpec("tag_ids", list, ["tag_1"], "tags to track; ranges come on tags/<tag_id>/ranges"),
+    ParamSpec("world_frame", str, "map", "frame id of the anchor (WSN) coordinates and outputs"),
+    ParamSpec("tag_height", float, 1.0, "height z of the tag above the floor, metres"),
+    ParamSpec("mode", str, "sequential", "paper: window of n latest ranges per cycle (Eq. 11, 22); "
+              "sequential: each range once at its stamp", _one_of(MODES)),
+    ParamSpec("window_size", int, 6, "paper mode: number n of latest ranges per cycle", _positive),
+    ParamSpec("process_noise_q", float, 0.5, "white-acceleration intensity q of Eq. 10, m^2/s^3",
+              _positive),
+    ParamSpec("range_sigma", float, 0.3, "range standard deviation when a Range has no variance, m",
+              _positive),
+    ParamSpec("start", str, "multilateration", "start-up: multilateration over the first ranges, or "
+              "fixed at initial_position", _one_of(STARTS)),
+    ParamSpec("start_ranges", int, 10, "start=multilateration: ranges (from >= 3 anchors) used for "
+              "the least-squares start", _positive),
+    ParamSpec("initial_position", list, [0.0, 0.0], "start position (x, y) for start=fixed, metres",
+              length=2),
+    ParamSpec("initial_sigma_position", float, 1.0, "start standard deviation of position, m", _positive),
+    ParamSpec("initial_sigma_velocity", float, 1.0, "start standard deviation of velocity, m/s",
+              _positive),
+    ParamSpec("gate_range_chi2", float, 10.83, "chi-square gate of a range (1 dof; 0 disables; "
+              "sequential mode)", _non_negative),
+    ParamSpec("gate_camera_chi2", float, 10.83, "chi-square gate of a camera measurement (1 dof; 0 "
+              "disables; sequential mode)", _non_negative),
+    ParamSpec("reset_after_rejections", int, 30, "consecutive gated ranges that re-start the filter "
+              "by multilateration (0 never)", _non_negative),
+    ParamSpec("camera.enabled", bool, True, "fuse camera detections (false: ranges only)"),
+    ParamSpec("camera.frame_id", str, "camera_optical", "camera optical frame id of detections"),
+    ParamSpec("camera.position", list, [0.0, 0.0, 1.0], "optical frame origin in the world, m",
+              length=3),
+    ParamSpec("camera.orientation", list, [0.5, -0.5, 0.5, -0.5], "optical frame orientation in the "
+              "world, quaternion (x, y, z, w)", _unit_quaternion, length=4),
+    ParamSpec("camera.intrinsics", list, [500.0, 500.0, 320.0, 240.0], "fallback fx, fy, cx, cy "
+              "(pixels) until a CameraInfo arrives", length=4),
+    ParamSpec("camera.distortion", list, [0.0, 0.0, 0.0, 0.0, 0.0], "fallback distortion D "
+              "(plumb_bob k1, k2, p1, p2, k3)"),
+    ParamSpec("camera.min_score", float, 0.3, "detections with a lower detector score are ignored",
+              _non_negative),
+    ParamSpec("camera.person_height", float, 1.75, "typical height of a person, for the box-size "
+              "check, m", _positive),
+    ParamSpec("camera.height_ratio_max", float, 2.0, "a box whose height is off the expected person "
+              "height at the predicted depth by more than this factor is ignored (0 disables)",
+              _non_negative),
+    ParamSpec("camera.measurement", str, "paper", "paper: back-projected x_obj with H = [1 0 0 0] "
+              "(Eq. 18-21); image_plane: component along the image plane, sigma grows with depth",
+              _one_of(CAMERA_MEASUREMENTS)),
+    ParamSpec("camera.sigma_obj", float, 0.2, "paper measurement: standard deviation of x_obj, m",
+              _positive),
+    ParamSpec("camera.sigma_pixels", float, 8.0, "image_plane measurement: box-centre standard "
+              "deviation, pixels (its metric share grows with depth)", _positive),
+    ParamSpec("camera.sigma_tag_offset", float, 0.15, "image_plane measurement: spread of the tag "
+              "around the box centre (hand vs body), m", _positive),
+)
+SPECS = {spec.name: spec for spec in SCHEMA}
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Camera settings of the fusion (pose, fallback intrinsics, measurement model)."""
+
+    frame_id: str
+    position: tuple[float, ...]
+    orientation: tuple[float, ...]
+    intrinsics: tuple[float, ...]
+    distortion: tuple[float, ...]
+    min_score: float
+    person_height: float
+    height_ratio_max: float
+    measurement: str
+    sigma_obj: float
+    sigma_pixels: float
+    sigma_tag_offset: float
+
+    @property
+    def K(self) -> list[float]:
+        """Row-major 3x3 intrinsic matrix A of Eq. 15 from the fallback intrinsics."""
+        fx, fy, cx, cy = self.intrinsics
+        return [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Validated fusion settings."""
+
+    anchors: dict[str, tuple[float, float, float]]
+    tag_ids: tuple[str, ...]
+    world_frame: str
+    tag_height: float
+    mode: str
+    window_size: int
+    process_noise_q: float
+    range_sigma: float
+    start: str
+    start_ranges: int
+    initial_position: tuple[float, float]
+    initial_sigma_position: float
+    initial_sigma_velocity: float
+    gate_range_chi2: float
+    gate_camera_chi2: float
+    reset_after_rejections: int
+    camera: CameraConfig | None
+
+
+def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """Flat {dotted name: value} of the file's `/**` section merged with the node's section."""
+    try:
+        document = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise ParamError(f"params file {path}: {_first_line(error)}") from None
+    if not isinstance(document, dict):
+        raise ParamError(f"params file {path}: not a ROS 2 parameters YAML mapping")
+    wanted = {"/**", node_name, "/" + node_name}
+    sections = [key for key in document if str(key) in wanted or str(key).endswith("/" + node_name)]
+    if not sections:
+        raise ParamError(f"params file {path}: no section for '{node_name}' or '/**'")
+    flat: dict[str, Any] = {}
+    for key in sorted(sections, key=lambda k: k != "/**"):
+        body = document[key]
+        if not isinstance(body, dict) or not isinstance(body.get("ros__parameters"), dict):
+            raise ParamError(f"{key}: section needs a 'ros__parameters' mapping")
+        flat.update(flatten(body["ros__parameters"]))
+    return flat
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested parameter maps to ROS dotted names."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> FusionConfig:
+    """Validated FusionConfig from flat parameters; raises ParamError naming the bad parameter.
+
+    With `require_camera` False (a ranges-only bag), missing camera settings disable the camera.
+    """
+    unknown = [k for k in flat if k not in SPECS and not k.startswith(ANCHOR_PREFIX)]
+    if unknown:
+        raise ParamError(f"{unknown[0]}: unknown parameter")
+    values = {spec.name: _checked(spec, flat.get(spec.name, spec.default)) for spec in SCHEMA}
+    anchors = _anchors(flat)
+    camera_given = any(k.startswith("camera.") for k in flat)
+    camera = None
+    if values["camera.enabled"] and (camera_given or require_camera):
+        if require_camera:
+            for name in ("camera.position", "camera.orientation"):
+                if name not in flat:
+                    raise ParamError(f"{name}: missing (set camera.enabled: false for ranges only)")
+        camera = CameraConfig(**{f.split(".", 1)[1]: _tuple(values[f]) for f in values
+                                 if f.startswith("camera.") and f != "camera.enabled"})
+    if not values["tag_ids"] or not all(isinstance(t, str) and t for t in values["tag_ids"]):
+        raise ParamError("tag_ids: must be a non-empty list of tag id strings")
+    plain = {k: _tuple(v) for k, v in values.items() if "." not in k}
+    return FusionConfig(anchors=anchors, camera=camera, **plain)
+
+
+def _anchors(flat: Mapping[str, Any]) -> dict[str, tuple[float, float, float]]:
+    anchors = {}
+    for name, value in flat.items():
+        if name.startswith(ANCHOR_PREFIX):
+            spec = ParamSpec(name, list, None, "anchor position (x, y, z), m", length=3)
+            anchors[name[len(ANCHOR_PREFIX):]] = tuple(_checked(spec, value))
+    if len(anchors) < 3:
+        raise ParamError(f"anchors: need at least 3 anchors as anchors.<frame_id>: [x, y, z], got "
+                         f"{len(anchors)}")
+    return anchors
+
+
+def _checked(spec: ParamSpec, value: Any) -> Any:
+    value = _coerced(spec, value)
+    problem = spec.check(value) if spec.check else None
+    if problem:
+        raise ParamError(f"{spec.name}: {problem} (got {value!r})")
+    return value
+
+
+def _coerced(spec: ParamSpec, value: Any) -> Any:
+    if spec.kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ParamError(f"{spec.name}: must be a finite number (got {value!r})")
+        return float(value)
+    if spec.kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParamError(f"{spec.name}: must be an integer (got {value!r})")
+        return value
+    if spec.kind is bool or spec.kind is str:
+        if not isinstance(value, spec.kind):
+            raise ParamError(f"{spec.name}: must be a {spec.kind.__name__} (got {value!r})")
+        return value
+    return _coerced_list(spec, value)
+
+
+def _coerced_list(spec: ParamSpec, value: Any) -> list:
+    if not isinstance(value, (list, tuple)):
+        raise ParamError(f"{spec.name}: must be a list (got {value!r})")
+    if spec.length is not None and len(value) != spec.length:
+        raise ParamError(f"{spec.name}: must have {spec.length} elements (got {len(value)})")
+    element_kind = type(spec.default[0]) if spec.default else float
+    element = ParamSpec(spec.name, element_kind, None, spec.description)
+    return [_coerced(element, v) for v in value]
+
+
+def _tuple(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value
+
+
+def _first_line(error: Exception) -> str:
+    return str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__

@@ -1,0 +1,53 @@
+"""Plots like the paper's Fig. 4b/4c (trajectories) and Fig. 5a/5b (a-posteriori sigma)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (backend must be chosen first)
+import numpy as np  # noqa: E402
+
+from .motion import position, position_covariance  # noqa: E402
+from .tracker import Estimate  # noqa: E402
+
+Series = dict[str, Sequence[Estimate]]
+STYLE = {"wsn": ("tab:red", "WSN only"), "fused": ("tab:blue", "WSN + camera")}
+
+
+def trajectory_plot(path: Path, series: Series, truth: Sequence[tuple[float, float, float]],
+                    title: str) -> None:
+    """Estimated and true trajectories in the floor plane."""
+    fig, ax = plt.subplots(figsize=(4.5, 7))
+    if truth:
+        _, tx, ty = zip(*truth)
+        ax.plot(tx, ty, "k-", lw=2, label="truth")
+    for name, estimates in series.items():
+        xy = np.array([position(e.x) for e in estimates])
+        colour, label = STYLE[name]
+        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1, label=label)
+    ax.set(xlabel="x [m]", ylabel="y [m]", title=title, aspect="equal")
+    ax.legend(loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def sigma_plot(path: Path, series: Series, title: str) -> None:
+    """A-posteriori standard deviation of x and y over time."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for name, estimates in series.items():
+        t0 = estimates[0].stamp
+        t = np.array([e.stamp - t0 for e in estimates])
+        cov = np.array([position_covariance(e.P) for e in estimates])
+        colour, label = STYLE[name]
+        for axis, index in zip(axes, (0, 1)):
+            axis.plot(t, np.sqrt(cov[:, index, index]), color=colour, lw=1, label=label)
+    axes[0].set(ylabel="sigma x [m]", title=title)
+    axes[1].set(ylabel="sigma y [m]", xlabel="time [s]")
+    axes[0].legend(loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,124 @@
+"""`simulate`: write a seeded scenario (ranges, detections, camera_info, ground truth) to a bag."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from people_detector import detections
+
+from . import bagio, cli
+from .camera import look_at_orientation
+from .params import NODE_NAME
+from .simulation import IMAGE_SIZE, SCENARIOS, Scenario, SimulatedRun, simulate
+
+T = bagio.TYPESTORE.types
+PROG = "simulate"
+
+
+def header(stamp: float, frame_id: str) -> Any:
+    """A rosbags std_msgs/Header."""
+    sec = int(stamp)
+    return T["std_msgs/msg/Header"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((stamp - sec) * 1e9))),
+        frame_id=frame_id)
+
+
+def _range_msg(m: Any) -> Any:
+    return T["sensor_msgs/msg/Range"](header=header(m.stamp, m.anchor_id), radiation_type=2,
+                                      field_of_view=2 * np.pi, min_range=0.0, max_range=100.0,
+                                      range=m.distance, variance=m.variance)
+
+
+def _camera_info(stamp: float, scenario: Scenario) -> Any:
+    fx, fy, cx, cy = scenario.intrinsics
+    K = np.array([fx, 0, cx, 0, fy, cy, 0, 0, 1], dtype=float)
+    P = np.array([fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0], dtype=float)
+    roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                do_rectify=False)
+    return T["sensor_msgs/msg/CameraInfo"](
+        header=header(stamp, "camera_optical"), height=IMAGE_SIZE[1], width=IMAGE_SIZE[0],
+        distortion_model="plumb_bob", d=np.array(scenario.distortion, dtype=float), k=K,
+        r=np.eye(3).ravel(), p=P, binning_x=0, binning_y=0, roi=roi)
+
+
+def _truth_msg(stamp: float, x: float, y: float, yaw: float, tag_height: float) -> Any:
+    point = T["geometry_msgs/msg/Point"](x=x, y=y, z=tag_height)
+    q = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=float(np.sin(yaw / 2)),
+                                          w=float(np.cos(yaw / 2)))
+    return T["geometry_msgs/msg/PoseStamped"](header=header(stamp, "map"),
+                                              pose=T["geometry_msgs/msg/Pose"](position=point,
+                                                                               orientation=q))
+
+
+def write_bag(run: SimulatedRun, path: Path, tag_id: str = "tag_1") -> None:
+    """Write a simulated run as an MCAP bag with the topics of DESIGN.md §4."""
+    ranges_topic, types = f"/tags/{tag_id}/ranges", detections.rosbags_types(bagio.TYPESTORE)
+    scenario = run.scenario
+    records = [(m.stamp, ranges_topic, _range_msg(m)) for m in run.ranges]
+    for stamp, boxes in run.frames:
+        cloud = detections.encode(boxes, header(stamp, "camera_optical"), types)
+        records += [(stamp, "/camera/detections", cloud),
+                    (stamp, "/camera/camera_info", _camera_info(stamp, scenario))]
+    records += [(s, "/ground_truth/pose", _truth_msg(s, x, y, yaw, scenario.tag_height))
+                for s, x, y, yaw in run.truth]
+    records.sort(key=lambda r: r[0])
+    with bagio.BagWriter(path) as bag:
+        bag.add_topic(ranges_topic, "sensor_msgs/msg/Range", bagio.SENSOR_DATA)
+        bag.add_topic("/camera/detections", "sensor_msgs/msg/PointCloud2", bagio.RELIABLE)
+        bag.add_topic("/camera/camera_info", "sensor_msgs/msg/CameraInfo", bagio.SENSOR_DATA)
+        bag.add_topic("/ground_truth/pose", "geometry_msgs/msg/PoseStamped", bagio.RELIABLE)
+        for stamp, topic, msg in records:
+            bag.write(topic, msg, int(round(stamp * 1e9)))
+
+
+def scenario_params(scenario: Scenario, mode: str = "sequential", tag_ids: tuple = ("tag_1",)) -> dict:
+    """The fusion params YAML (as a dict) that describes a scenario."""
+    camera = scenario.camera()
+    orientation = look_at_orientation(scenario.camera_position, scenario.camera_target)
+    parameters = {
+        "tag_ids": list(tag_ids),
+        "tag_height": scenario.tag_height,
+        "mode": mode,
+        "range_sigma": scenario.range_sigma,
+        "anchors": {k: [float(v) for v in xyz] for k, xyz in scenario.anchors.items()},
+        "camera": {
+            "frame_id": "camera_optical",
+            "position": [float(v) for v in camera.position],
+            "orientation": [round(float(v), 9) for v in orientation],
+            "intrinsics": [float(v) for v in scenario.intrinsics],
+            "distortion": [float(v) for v in scenario.distortion],
+            "sigma_obj": 0.2,
+        },
+    }
+    return {NODE_NAME: {"ros__parameters": parameters}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point."""
+    parser = cli.parser(PROG, "Write a seeded simulated scenario to a rosbag2 (MCAP) bag and the "
+                        "fusion params file that describes it.")
+    parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="hallway_away")
+    parser.add_argument("--seed", type=int, default=1, help="random seed (same seed, same bag)")
+    parser.add_argument("--output", "-o", type=Path, required=True, help="bag folder to create")
+    parser.add_argument("--params-out", type=Path, help="params YAML to write (default: "
+                        "<output>.yaml)")
+    args = parser.parse_args(cli.strip_ros_args(sys.argv[1:] if argv is None else argv))
+
+    def body() -> None:
+        scenario = SCENARIOS[args.scenario](args.seed)
+        run = simulate(scenario)
+        write_bag(run, args.output)
+        params_path = args.params_out or args.output.with_suffix(".yaml")
+        params_path.write_text(yaml.safe_dump(scenario_params(scenario), sort_keys=False))
+        print(f"wrote {args.output} ({len(run.ranges)} ranges, {len(run.frames)} frames) and "
+              f"{params_path}")
+
+    return cli.run(PROG, body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,233 @@
+"""The tag tracker: the loop of Fig. 3 over time-ordered ranges and detections, for one tag.
+
+Two modes share one predict (motion.predict) and one update (ekf.update):
+- `paper`: every incoming range starts a cycle that uses the n latest ranges with
+  R = diag(sigma_i^2 + w_i), w_i = n - i (Eq. 11, 22), plus the newest detection if one arrived.
+- `sequential`: each range and each detection is used once, at its own stamp, as a scalar update
+  with chi-square gating.
+The node, the simulator checks and `evaluate` all drive this class, so their results agree.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from people_detector.detections import Box
+
+from . import ekf, motion
+from .camera import CameraModel
+from .camera_measurement import CameraObservation, observe_box
+from .params import FusionConfig
+from .ranges import multilaterate, predicted_range, range_jacobian
+
+
+@dataclass(frozen=True)
+class RangeMeasurement:
+    """One range from the tag to an anchor: stamp (s), anchor frame id, metres, variance (m^2)."""
+
+    stamp: float
+    anchor_id: str
+    distance: float
+    variance: float
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A-posteriori state after one filter update."""
+
+    stamp: float
+    x: np.ndarray
+    P: np.ndarray
+    camera_used: bool
+
+
+class TagTracker:
+    """EKF of one tag; `camera` None makes it the WSN-only twin."""
+
+    def __init__(self, config: FusionConfig, camera: CameraModel | None) -> None:
+        self.config = config
+        self.camera = camera if config.camera is not None else None
+        self.anchors = {k: np.asarray(v, dtype=float) for k, v in config.anchors.items()}
+        self.counts: Counter[str] = Counter()
+        self.range_window: deque[RangeMeasurement] = deque(maxlen=config.window_size)
+        self.recent_ranges: deque[RangeMeasurement] = deque(maxlen=config.start_ranges)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the state; the next ranges start the filter again."""
+        self.x: np.ndarray | None = None
+        self.P: np.ndarray | None = None
+        self.stamp: float | None = None
+        self.startup_ranges: list[RangeMeasurement] = []
+        self.range_window.clear()
+        self.recent_ranges.clear()
+        self.pending_boxes: list[Box] = []
+        self.consecutive_rejections = 0
+
+    @property
+    def initialised(self) -> bool:
+        """True once the filter has a state."""
+        return self.x is not None
+
+    def add_range(self, m: RangeMeasurement) -> Estimate | None:
+        """Feed one range; returns the new estimate, or None when it was rejected or buffered."""
+        reason = self._range_problem(m)
+        if reason:
+            self.counts[f"rejected_ranges.{reason}"] += 1
+            return None
+        self.counts["ranges"] += 1
+        self.recent_ranges.append(m)
+        if not self.initialised:
+            self.startup_ranges.append(m)
+            return self._try_start(m.stamp)
+        self._predict_to(m.stamp)
+        if self.config.mode == "paper":
+            self.range_window.append(m)
+            return self._paper_cycle(m.stamp)
+        return self._sequential_range(m)
+
+    def add_detections(self, stamp: float, boxes: Sequence[Box]) -> Estimate | None:
+        """Feed one processed camera frame (possibly empty); returns an estimate if it was used."""
+        self.counts["detections"] += 1
+        if self.camera is None or not boxes:
+            return None
+        if not self.initialised:
+            self.counts["rejected_detections.before_start"] += 1
+            return None
+        if self.stamp is not None and stamp < self.stamp:
+            self.counts["rejected_detections.out_of_order"] += 1
+            return None
+        if self.config.mode == "paper":
+            self.pending_boxes = list(boxes)
+            return None
+        self._predict_to(stamp)
+        return self._sequential_camera(boxes)
+
+    def _range_problem(self, m: RangeMeasurement) -> str | None:
+        if m.anchor_id not in self.anchors:
+            return "unknown_anchor"
+        if not (math.isfinite(m.distance) and m.distance > 0.0 and math.isfinite(m.variance)):
+            return "invalid"
+        if self.stamp is not None and m.stamp < self.stamp:
+            return "out_of_order"
+        return None
+
+    def _variance(self, m: RangeMeasurement) -> float:
+        return m.variance if m.variance > 0.0 else self.config.range_sigma**2
+
+    def _try_start(self, stamp: float) -> Estimate | None:
+        """Start-up: fixed position, or least-squares multilateration over the first ranges.
+
+        Multilateration waits for `start_ranges` ranges from >= 3 anchors and starts with its
+        geometric covariance (J^T J)^-1 sigma^2 plus the configured initial position variance, so
+        a start where the anchors constrain one axis poorly is not over-confident.
+        """
+        cfg = self.config
+        first = self.startup_ranges
+        if cfg.start == "fixed":
+            position = np.asarray(cfg.initial_position)
+            position_cov = np.eye(2) * cfg.initial_sigma_position**2
+        elif len(first) >= cfg.start_ranges and len({m.anchor_id for m in first}) >= 3:
+            position, geometry = multilaterate([self.anchors[m.anchor_id] for m in first],
+                                               [m.distance for m in first], cfg.tag_height)
+            position_cov = (geometry * max(self._variance(m) for m in first)
+                            + np.eye(2) * cfg.initial_sigma_position**2)
+        else:
+            return None
+        self.x = np.array([position[0], 0.0, position[1], 0.0])
+        self.P = np.diag([0.0, cfg.initial_sigma_velocity**2] * 2)
+        self.P[np.ix_([0, 2], [0, 2])] = position_cov
+        self.stamp = stamp
+        self.range_window.extend(first[-cfg.window_size:])
+        self.startup_ranges = []
+        self.counts["starts"] += 1
+        return self._estimate(False)
+
+    def _predict_to(self, stamp: float) -> None:
+        dt = stamp - self.stamp
+        if dt > 0.0:
+            self.x, self.P = motion.predict(self.x, self.P, dt, self.config.process_noise_q)
+            self.stamp = stamp
+
+    def _range_row(self, m: RangeMeasurement) -> tuple[np.ndarray, float]:
+        anchor = self.anchors[m.anchor_id]
+        H = range_jacobian(self.x, anchor, self.config.tag_height)[0]
+        return H, m.distance - predicted_range(self.x, anchor, self.config.tag_height)
+
+    def _sequential_range(self, m: RangeMeasurement) -> Estimate | None:
+        H, residual = self._range_row(m)
+        H, R, y = H[None, :], np.array([[self._variance(m)]]), np.array([residual])
+        d2 = ekf.mahalanobis_squared(y, ekf.innovation_covariance(self.P, H, R))
+        if not ekf.passes_gate(d2, self.config.gate_range_chi2):
+            self.counts["rejected_ranges.gated"] += 1
+            return self._after_rejection()
+        self.consecutive_rejections = 0
+        self.x, self.P = ekf.update(self.x, self.P, y, H, R)
+        return self._estimate(False)
+
+    def _after_rejection(self) -> Estimate | None:
+        """Too many gated ranges in a row mean the track is lost: start again from the ranges."""
+        self.consecutive_rejections += 1
+        limit = self.config.reset_after_rejections
+        if limit and self.consecutive_rejections >= limit:
+            self.counts["restarts"] += 1
+            recent = list(self.recent_ranges)
+            self.reset()
+            self.startup_ranges = recent
+            return self._try_start(recent[-1].stamp)
+        return None
+
+    def _paper_cycle(self, stamp: float) -> Estimate:
+        """One cycle of Fig. 3: n latest ranges (Eq. 11, 22) and, if found, the object (Eq. 20-21)."""
+        n = len(self.range_window)
+        rows, residuals, variances = [], [], []
+        for i, m in enumerate(self.range_window, start=1):
+            H, residual = self._range_row(m)
+            rows.append(H)
+            residuals.append(residual)
+            variances.append(self._variance(m) + (n - i))
+        observation = self._best_observation(self.pending_boxes, gate=False)
+        self.pending_boxes = []
+        if observation is not None:
+            rows.append(observation.H)
+            residuals.append(float(observation.innovation(self.x)[0]))
+            variances.append(observation.R)
+            self.counts["camera_updates"] += 1
+        self.x, self.P = ekf.update(self.x, self.P, np.array(residuals), np.array(rows),
+                                    np.diag(variances))
+        return self._estimate(observation is not None)
+
+    def _sequential_camera(self, boxes: Sequence[Box]) -> Estimate | None:
+        observation = self._best_observation(boxes, gate=True)
+        if observation is None:
+            return None
+        H, R = observation.H[None, :], np.array([[observation.R]])
+        self.x, self.P = ekf.update(self.x, self.P, observation.innovation(self.x), H, R)
+        self.counts["camera_updates"] += 1
+        return self._estimate(True)
+
+    def _best_observation(self, boxes: Sequence[Box], gate: bool) -> CameraObservation | None:
+        """The box nearest the predicted tag in Mahalanobis distance (gated in sequential mode)."""
+        best, best_d2 = None, math.inf
+        for box in boxes:
+            observation = observe_box(box, self.x, self.camera, self.config.camera,
+                                      self.config.tag_height)
+            if isinstance(observation, str):
+                self.counts[f"rejected_detections.{observation}"] += 1
+                continue
+            H = observation.H[None, :]
+            S = ekf.innovation_covariance(self.P, H, np.array([[observation.R]]))
+            d2 = ekf.mahalanobis_squared(observation.innovation(self.x), S)
+            if d2 < best_d2:
+                best, best_d2 = observation, d2
+        if best is not None and gate and not ekf.passes_gate(best_d2, self.config.gate_camera_chi2):
+            self.counts["rejected_detections.gated"] += 1
+            return None
+        return best
+
+    def _estimate(self, camera_used: bool) -> Estimate:
+        return Estimate(self.stamp, self.x.copy(), self.P.copy(), camera_used)
