@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from .detections import Box
+from .params import require
 
 HOG_WINDOW_PX = (64, 128)  # width, height of the default people detector's window
 HOG_PERSON_HEIGHT_PX = 96.0  # height of the person inside that window (Dalal & Triggs 2005)
@@ -27,10 +28,6 @@ class Detector(Protocol):
 
     def detect(self, frame: np.ndarray, roi: Optional[Roi] = None) -> list[Box]:
         """Boxes (pixels of `frame`) of the people in `frame`, searched inside `roi` if given."""
-
-
-class ParameterError(ValueError):
-    """A detector setting out of range; the message names the parameter."""
 
 
 @dataclass(frozen=True)
@@ -48,29 +45,18 @@ class HogParams:
     box_height_fraction: float = 0.75
 
     def __post_init__(self) -> None:
-        checks = {
-            "min_person_height_px": self.min_person_height_px > 0,
-            "win_stride_px": self.win_stride_px > 0,
-            "padding_px": self.padding_px >= 0,
-            "scale_step": self.scale_step > 1.0,
-            "nms_iou_threshold": 0.0 < self.nms_iou_threshold <= 1.0,
-            "box_shrink_x": 0.0 <= self.box_shrink_x < 0.5,
-            "box_shrink_top": 0.0 <= self.box_shrink_top < 1.0,
-            "box_height_fraction": 0.0 < self.box_height_fraction <= 1.0 - self.box_shrink_top,
-        }
-        rules = {
-            "min_person_height_px": "> 0",
-            "win_stride_px": "> 0",
-            "padding_px": ">= 0",
-            "scale_step": "> 1",
-            "nms_iou_threshold": "in (0, 1]",
-            "box_shrink_x": "in [0, 0.5)",
-            "box_shrink_top": "in [0, 1)",
-            "box_height_fraction": "in (0, 1 - box_shrink_top]",
-        }
-        for name, ok in checks.items():
-            if not ok:
-                raise ParameterError(f"parameter '{name}' must be {rules[name]} (got {getattr(self, name)!r})")
+        for name, (ok, rule) in {
+            "min_person_height_px": (self.min_person_height_px > 0, "> 0"),
+            "win_stride_px": (self.win_stride_px > 0, "> 0"),
+            "padding_px": (self.padding_px >= 0, ">= 0"),
+            "scale_step": (self.scale_step > 1.0, "> 1"),
+            "nms_iou_threshold": (0.0 < self.nms_iou_threshold <= 1.0, "in (0, 1]"),
+            "box_shrink_x": (0.0 <= self.box_shrink_x < 0.5, "in [0, 0.5)"),
+            "box_shrink_top": (0.0 <= self.box_shrink_top < 1.0, "in [0, 1)"),
+            "box_height_fraction": (0.0 < self.box_height_fraction <= 1.0 - self.box_shrink_top,
+                                    "in (0, 1 - box_shrink_top]"),
+        }.items():
+            require(name, ok, rule, getattr(self, name))
 
     @property
     def resize_factor(self) -> float:
@@ -79,6 +65,18 @@ class HogParams:
 
 
 PARAM_NAMES = tuple(f.name for f in fields(HogParams))
+PARAM_DOCS = {
+    "min_person_height_px": "smallest person height to find, px; frames are rescaled so it fills the HOG "
+                            "window (96 px person): < 96 upscales small frames, > 96 downscales for speed",
+    "win_stride_px": "HOG window stride, px of the rescaled frame",
+    "padding_px": "HOG padding around the frame, px of the rescaled frame",
+    "scale_step": "ratio between HOG pyramid levels (> 1; smaller is slower and finer)",
+    "hit_threshold": "minimum SVM score of a window (the box score); lower finds more, with more false alarms",
+    "nms_iou_threshold": "non-maximum suppression: drop a box overlapping a better one by more than this IoU",
+    "box_shrink_x": "fraction of the HOG window width cut from each side to get the tight person box",
+    "box_shrink_top": "fraction of the HOG window height cut from the top",
+    "box_height_fraction": "height of the person box as a fraction of the HOG window height",
+}
 # The shrink of OpenCV's samples/cpp/peopledetect.cpp: 10 % off each side, 7 % off the top, 80 % tall.
 OPENCV_SAMPLE_SHRINK = HogParams(box_shrink_x=0.1, box_shrink_top=0.07, box_height_fraction=0.8)
 
@@ -102,8 +100,9 @@ class HogDetector:
         rects, weights = self._hog.detectMultiScale(
             image, hitThreshold=p.hit_threshold, winStride=(p.win_stride_px,) * 2,
             padding=(p.padding_px,) * 2, scale=p.scale_step, groupThreshold=0)
-        keep = non_maximum_suppression(rects, np.ravel(weights), p.nms_iou_threshold)
-        return [self._refine(rects[i], float(np.ravel(weights)[i]), factor, x0, y0) for i in keep]
+        scores = np.ravel(weights)
+        keep = non_maximum_suppression(rects, scores, p.nms_iou_threshold)
+        return [self._refine(rects[i], float(scores[i]), factor, x0, y0) for i in keep]
 
     def _refine(self, rect: Sequence[float], score: float, factor: float, x0: int, y0: int) -> Box:
         x, y, w, h = refine_window([float(v) / factor for v in rect], self.params)
@@ -146,14 +145,14 @@ def non_maximum_suppression(rects: np.ndarray, scores: np.ndarray, iou_threshold
     return [int(i) for i in np.ravel(keep)]
 
 
-def parse_roi(values: Sequence[int], frame_hint: str = "roi_px") -> Optional[Roi]:
+def parse_roi(values: Sequence[int], name: str = "roi_px") -> Optional[Roi]:
     """ROI from [x, y, width, height] pixels; all zeros (or empty) means the whole frame."""
     values = list(values)
     if not values or all(v == 0 for v in values):
         return None
-    if len(values) != 4 or values[0] < 0 or values[1] < 0 or values[2] <= 0 or values[3] <= 0:
-        raise ParameterError(f"parameter '{frame_hint}' must be [x, y, width, height] with x, y >= 0 "
-                             f"and width, height > 0, or all zeros (got {values})")
+    ok = len(values) == 4 and min(values[:2]) >= 0 and min(values[2:]) > 0
+    require(name, ok, "[x, y, width, height] with x, y >= 0 and width, height > 0, "
+            "or all zeros for the whole frame", values)
     return tuple(int(v) for v in values)  # type: ignore[return-value]
 
 
