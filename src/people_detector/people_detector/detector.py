@@ -140,7 +140,7 @@ def non_maximum_suppression(rects: np.ndarray, scores: np.ndarray, iou_threshold
     """Indices of the boxes that survive greedy NMS (OpenCV's NMSBoxes), best score first."""
     if len(rects) == 0:
         return []
-    shifted = (scores - scores.min()).astype(float).tolist()  # NMSBoxes wants scores >= threshold >= 0
+    shifted = (scores - scores.min() + 1.0).astype(float).tolist()  # NMSBoxes keeps scores > threshold >= 0
     keep = cv2.dnn.NMSBoxes([list(map(float, r)) for r in rects], shifted, 0.0, iou_threshold)
     return [int(i) for i in np.ravel(keep)]
 
