@@ -38,7 +38,10 @@ class ImageRejected(ValueError):
 
 
 def image_to_bgr(msg: Any) -> np.ndarray:
-    """BGR uint8 frame (height x width x 3) of a sensor_msgs/Image; raises ImageRejected."""
+    """BGR uint8 frame (height x width x 3) of a sensor_msgs/Image; raises ImageRejected.
+
+    mono16 frames are stretched to the full 8-bit range per frame (HOG ignores global contrast).
+    """
     if msg.encoding not in ENCODINGS:
         raise ImageRejected(UNKNOWN_ENCODING, f"encoding {msg.encoding!r} is not one of {', '.join(ENCODINGS)}")
     channels, dtype, to_bgr = ENCODINGS[msg.encoding]
@@ -52,7 +55,7 @@ def image_to_bgr(msg: Any) -> np.ndarray:
     rows = raw.reshape(height, step)[:, :row_bytes]
     pixels = np.ascontiguousarray(rows).view(np.dtype(dtype).newbyteorder(order)).reshape(height, width, channels)
     if dtype is np.uint16:
-        pixels = cv2.normalize(pixels.astype(np.float32), None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+        pixels = cv2.normalize(pixels.astype(np.float32), None, 0, 255, cv2.NORM_MINMAX, dtype=cv2.CV_8U)
     return np.ascontiguousarray(pixels) if to_bgr is None else cv2.cvtColor(pixels, to_bgr)
 
 
