@@ -6,7 +6,7 @@ STAMP := $(VENV)/.setup-stamp
 PACKAGES := src/wsn_fusion_ros src/people_detector src/wsn_ranging_driver
 PACKAGE_FILES := requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py $(p)/setup.cfg)
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test bench bags clean
 
 setup: $(STAMP)
 
@@ -29,3 +29,9 @@ bench: setup
 
 clean:
 	rm -rf $(VENV) out build install log
+
+# Re-create the bundled simulated bags (seeded: the same bytes of data every time).
+bags: setup
+	rm -rf bags/hallway_away bags/hallway_towards
+	$(VENV)/bin/simulate --scenario hallway_away --seed 1 --output bags/hallway_away --params-out bags/hallway_away.yaml
+	$(VENV)/bin/simulate --scenario hallway_towards --seed 1 --output bags/hallway_towards --params-out bags/hallway_towards.yaml

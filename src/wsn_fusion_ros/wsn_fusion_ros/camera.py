@@ -14,6 +14,9 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+# OpenCV's default 5 iterations leave pixels of error near the corners of strongly distorted lenses.
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-9)
+
 
 @dataclass(frozen=True)
 class CameraModel:
@@ -94,7 +97,8 @@ class CameraModel:
         if not np.any(self.D):
             return np.asarray(pixel, dtype=float)
         points = np.asarray(pixel, dtype=np.float64).reshape(1, 1, 2)
-        return cv2.undistortPoints(points, self.K, self.D, P=self.K).reshape(2)
+        return cv2.undistortPointsIter(points, self.K, self.D, None, self.K, UNDISTORT_CRITERIA
+                                       ).reshape(2)
 
     def distort(self, pixel: Sequence[float]) -> np.ndarray:
         """Inverse of `undistort`: where an ideal pinhole pixel appears through the lens."""

@@ -29,9 +29,9 @@ class CameraObservation:
     pixel: np.ndarray
     predicted_pixel: np.ndarray
 
-    def innovation(self, x: np.ndarray) -> np.ndarray:
-        """z - H x as a 1-vector."""
-        return np.array([self.z - float(self.H @ x)])
+    def innovation(self, x: np.ndarray) -> float:
+        """z - H x."""
+        return self.z - float(self.H @ x)
 
 
 def observe_box(

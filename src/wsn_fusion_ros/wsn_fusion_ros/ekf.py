@@ -1,4 +1,6 @@
 """The EKF measurement update (Eq. 3-6), with the Joseph form of Eq. 6 and chi-square gating."""
+from functools import lru_cache
+
 import numpy as np
 
 
@@ -30,3 +32,33 @@ def update(
 def passes_gate(distance_squared: float, threshold: float) -> bool:
     """Chi-square gate on a squared Mahalanobis distance; a threshold <= 0 disables gating."""
     return threshold <= 0.0 or distance_squared <= threshold
+
+
+def scalar_distance_squared(P: np.ndarray, h: np.ndarray, r: float, innovation: float) -> float:
+    """Squared Mahalanobis distance y^2 / s of a scalar innovation, s = h P h^T + r (Eq. 3)."""
+    return innovation * innovation / (float(h @ P @ h) + r)
+
+
+def update_scalar(
+    x: np.ndarray, P: np.ndarray, innovation: float, h: np.ndarray, r: float, gate: float = 0.0
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """`update` for one scalar measurement with row h and variance r; None when gated out.
+
+    The innovation covariance is a scalar here, so the gain needs no matrix inverse: the fast path
+    of sequential mode, where every range and camera measurement is a scalar update.
+    """
+    PHt = P @ h
+    s = float(PHt @ h) + r
+    if gate > 0.0 and innovation * innovation > gate * s:
+        return None
+    K = PHt / s
+    I_KH = _identity(len(x)) - np.multiply.outer(K, h)
+    P_new = I_KH @ P @ I_KH.T + np.multiply.outer(r * K, K)
+    return x + K * innovation, P_new
+
+
+@lru_cache(maxsize=8)
+def _identity(n: int) -> np.ndarray:
+    identity = np.eye(n)
+    identity.flags.writeable = False
+    return identity

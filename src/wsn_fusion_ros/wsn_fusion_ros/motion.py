@@ -5,22 +5,26 @@ STATE_DIM = 4
 POSITION_INDEX = (0, 2)
 
 
-def transition_matrix(dt: float) -> np.ndarray:
-    """F of Eq. 9 for a time step of `dt` seconds."""
-    block = np.array([[1.0, dt], [0.0, 1.0]])
-    return np.kron(np.eye(2), block)
-
-
-def process_noise(dt: float, q: float) -> np.ndarray:
-    """Q of Eq. 10: white-acceleration noise of intensity `q` (m^2/s^3) over `dt` seconds, per axis."""
-    block = q * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
-    return np.kron(np.eye(2), block)
-
-
 def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     """EKF predict, Eq. 2 and 7: x = F x, P = F P F^T + Q."""
     F = transition_matrix(dt)
     return F @ x, F @ P @ F.T + process_noise(dt, q)
+
+
+def transition_matrix(dt: float) -> np.ndarray:
+    """F of Eq. 9 for a time step of `dt` seconds."""
+    F = np.eye(STATE_DIM)
+    F[0, 1] = F[2, 3] = dt
+    return F
+
+
+def process_noise(dt: float, q: float) -> np.ndarray:
+    """Q of Eq. 10: white-acceleration noise of intensity `q` (m^2/s^3) over `dt` seconds, per axis."""
+    Q = np.zeros((STATE_DIM, STATE_DIM))
+    Q[0, 0] = Q[2, 2] = q * dt**3 / 3.0
+    Q[0, 1] = Q[1, 0] = Q[2, 3] = Q[3, 2] = q * dt**2 / 2.0
+    Q[1, 1] = Q[3, 3] = q * dt
+    return Q
 
 
 def position(x: np.ndarray) -> np.ndarray:

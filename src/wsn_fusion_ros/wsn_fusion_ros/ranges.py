@@ -1,4 +1,5 @@
 """Range measurement model to an anchor (Eq. 12-13, with the anchor-tag height difference)."""
+import math
 from typing import Sequence
 
 import numpy as np
@@ -12,18 +13,17 @@ def tag_point(x: np.ndarray, tag_height: float) -> np.ndarray:
     return np.array([x[0], x[2], tag_height])
 
 
-def predicted_range(x: np.ndarray, anchor: np.ndarray, tag_height: float) -> float:
-    """h(x) of Eq. 12: distance from the tag to the anchor (X_j, Y_j, Z_j), metres."""
-    return float(np.linalg.norm(tag_point(x, tag_height) - anchor))
+def predicted_range(x: np.ndarray, anchor: Sequence[float], tag_height: float) -> float:
+    """h(x) of Eq. 12: distance from the tag (s_x, s_y, tag_height) to the anchor (X, Y, Z), m."""
+    return math.sqrt((x[0] - anchor[0]) ** 2 + (x[2] - anchor[1]) ** 2 + (tag_height - anchor[2]) ** 2)
 
 
-def range_jacobian(x: np.ndarray, anchor: np.ndarray, tag_height: float) -> np.ndarray:
-    """H_i of Eq. 13 as a 1x4 row; the height difference enters only through the distance."""
-    diff = tag_point(x, tag_height) - anchor
-    distance = max(float(np.linalg.norm(diff)), 1e-9)
-    H = np.zeros((1, STATE_DIM))
-    H[0, 0] = diff[0] / distance
-    H[0, 2] = diff[1] / distance
+def range_jacobian(x: np.ndarray, anchor: Sequence[float], tag_height: float) -> np.ndarray:
+    """H_i of Eq. 13 as a 4-vector; the height difference enters only through the distance."""
+    distance = max(predicted_range(x, anchor, tag_height), 1e-9)
+    H = np.zeros(STATE_DIM)
+    H[0] = (x[0] - anchor[0]) / distance
+    H[2] = (x[2] - anchor[1]) / distance
     return H
 
 
@@ -33,6 +33,7 @@ def multilaterate(
     """Least-squares tag position (x, y) from ranges to >= 3 anchors, and its 2x2 covariance factor.
 
     Returns the position and (J^T J)^-1, which times the range variance is the position covariance.
+    A soft-L1 loss keeps one multipath outlier from dragging the start.
     """
     anchor_xyz = np.asarray(anchors, dtype=float)
     measured = np.asarray(distances, dtype=float)

@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         run = simulate(scenario)
         write_bag(run, args.output)
         params_path = args.params_out or args.output.with_suffix(".yaml")
-        params_path.write_text(yaml.safe_dump(scenario_params(scenario), sort_keys=False))
+        params_path.write_text(yaml.safe_dump(scenario_params(scenario), sort_keys=False, default_flow_style=None))
         print(f"wrote {args.output} ({len(run.ranges)} ranges, {len(run.frames)} frames) and "
               f"{params_path}")
 

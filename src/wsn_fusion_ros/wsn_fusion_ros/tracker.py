@@ -155,18 +155,18 @@ class TagTracker:
 
     def _range_row(self, m: RangeMeasurement) -> tuple[np.ndarray, float]:
         anchor = self.anchors[m.anchor_id]
-        H = range_jacobian(self.x, anchor, self.config.tag_height)[0]
+        H = range_jacobian(self.x, anchor, self.config.tag_height)
         return H, m.distance - predicted_range(self.x, anchor, self.config.tag_height)
 
     def _sequential_range(self, m: RangeMeasurement) -> Estimate | None:
-        H, residual = self._range_row(m)
-        H, R, y = H[None, :], np.array([[self._variance(m)]]), np.array([residual])
-        d2 = ekf.mahalanobis_squared(y, ekf.innovation_covariance(self.P, H, R))
-        if not ekf.passes_gate(d2, self.config.gate_range_chi2):
+        h, residual = self._range_row(m)
+        updated = ekf.update_scalar(self.x, self.P, residual, h, self._variance(m),
+                                    self.config.gate_range_chi2)
+        if updated is None:
             self.counts["rejected_ranges.gated"] += 1
             return self._after_rejection()
         self.consecutive_rejections = 0
-        self.x, self.P = ekf.update(self.x, self.P, y, H, R)
+        self.x, self.P = updated
         return self._estimate(False)
 
     def _after_rejection(self) -> Estimate | None:
@@ -190,11 +190,11 @@ class TagTracker:
             rows.append(H)
             residuals.append(residual)
             variances.append(self._variance(m) + (n - i))
-        observation = self._best_observation(self.pending_boxes, gate=False)
+        observation = self._best_observation(self.pending_boxes)
         self.pending_boxes = []
         if observation is not None:
             rows.append(observation.H)
-            residuals.append(float(observation.innovation(self.x)[0]))
+            residuals.append(observation.innovation(self.x))
             variances.append(observation.R)
             self.counts["camera_updates"] += 1
         self.x, self.P = ekf.update(self.x, self.P, np.array(residuals), np.array(rows),
@@ -202,16 +202,20 @@ class TagTracker:
         return self._estimate(observation is not None)
 
     def _sequential_camera(self, boxes: Sequence[Box]) -> Estimate | None:
-        observation = self._best_observation(boxes, gate=True)
+        observation = self._best_observation(boxes)
         if observation is None:
             return None
-        H, R = observation.H[None, :], np.array([[observation.R]])
-        self.x, self.P = ekf.update(self.x, self.P, observation.innovation(self.x), H, R)
+        updated = ekf.update_scalar(self.x, self.P, observation.innovation(self.x), observation.H,
+                                    observation.R, self.config.gate_camera_chi2)
+        if updated is None:
+            self.counts["rejected_detections.gated"] += 1
+            return None
+        self.x, self.P = updated
         self.counts["camera_updates"] += 1
         return self._estimate(True)
 
-    def _best_observation(self, boxes: Sequence[Box], gate: bool) -> CameraObservation | None:
-        """The box nearest the predicted tag in Mahalanobis distance (gated in sequential mode)."""
+    def _best_observation(self, boxes: Sequence[Box]) -> CameraObservation | None:
+        """The usable box nearest the predicted tag in Mahalanobis distance."""
         best, best_d2 = None, math.inf
         for box in boxes:
             observation = observe_box(box, self.x, self.camera, self.config.camera,
@@ -219,14 +223,10 @@ class TagTracker:
             if isinstance(observation, str):
                 self.counts[f"rejected_detections.{observation}"] += 1
                 continue
-            H = observation.H[None, :]
-            S = ekf.innovation_covariance(self.P, H, np.array([[observation.R]]))
-            d2 = ekf.mahalanobis_squared(observation.innovation(self.x), S)
+            d2 = ekf.scalar_distance_squared(self.P, observation.H, observation.R,
+                                             observation.innovation(self.x))
             if d2 < best_d2:
                 best, best_d2 = observation, d2
-        if best is not None and gate and not ekf.passes_gate(best_d2, self.config.gate_camera_chi2):
-            self.counts["rejected_detections.gated"] += 1
-            return None
         return best
 
     def _estimate(self, camera_used: bool) -> Estimate:

@@ -1,0 +1,110 @@
+"""The camera model: Eq. 14 and Eq. 18 are inverses for any pose; Jacobian; lens distortion."""
+import numpy as np
+import pytest
+
+from people_detector.detections import Box
+from wsn_fusion_ros.camera import CameraModel, look_at_orientation
+from wsn_fusion_ros.camera_measurement import observe_box
+from wsn_fusion_ros.params import CameraConfig
+
+K = [500.0, 0, 320.0, 0, 510.0, 240.0, 0, 0, 1]
+
+
+def aligned():
+    """The paper's camera: at the hallway end, looking along world y, image plane parallel to x."""
+    return CameraModel.from_pose(K, [0] * 5, [1.25, -1.0, 1.4],
+                                 look_at_orientation([1.25, -1.0, 1.4], [1.25, 20.0, 1.4]))
+
+
+def tilted():
+    """A ceiling camera pitched down by about 25 degrees and yawed."""
+    position = [0.3, -0.5, 2.6]
+    return CameraModel.from_pose(K, [-0.2, 0.05, 0.001, -0.002, 0.0], position,
+                                 look_at_orientation(position, [1.5, 6.0, 0.0]))
+
+
+@pytest.mark.parametrize("make", [aligned, tilted])
+def test_back_project_inverts_project(make):
+    camera = make()
+    rng = np.random.default_rng(1)
+    for point in rng.uniform([0, 2, 0], [2.5, 18, 2], size=(50, 3)):
+        pixel, lam = camera.project(point)
+        assert lam > 0
+        assert np.allclose(camera.back_project(pixel, lam), point, atol=1e-9)
+
+
+def test_aligned_camera_maps_x_to_u_and_depth_to_lambda():
+    camera = aligned()
+    pixel, lam = camera.project([2.25, 9.0, 1.4])
+    assert lam == pytest.approx(10.0)
+    assert pixel == pytest.approx([320.0 + 500.0 * 1.0 / 10.0, 240.0])
+    assert np.allclose(camera.image_plane_direction(), [1.0, 0.0])
+
+
+@pytest.mark.parametrize("make", [aligned, tilted])
+def test_projection_jacobian_matches_finite_differences(make):
+    camera = make()
+    point = np.array([1.0, 7.0, 1.0])
+    numeric = np.zeros((2, 3))
+    for i in range(3):
+        step = np.zeros(3)
+        step[i] = 1e-6
+        numeric[:, i] = (camera.project(point + step)[0] - camera.project(point - step)[0]) / 2e-6
+    assert np.allclose(camera.projection_jacobian(point), numeric, atol=1e-5)
+
+
+def test_undistort_inverts_distort():
+    camera = tilted()
+    for pixel in ([10.0, 20.0], [320.0, 240.0], [600.0, 450.0]):
+        assert np.allclose(camera.undistort(camera.distort(pixel)), pixel, atol=1e-3)
+
+
+def test_with_intrinsics_replaces_k_and_d_only():
+    camera = aligned().with_intrinsics([400.0, 0, 300, 0, 400, 200, 0, 0, 1], [0.1, 0, 0, 0, 0])
+    assert camera.K[0, 0] == 400.0 and camera.D[0] == 0.1
+    assert np.allclose(camera.position, [1.25, -1.0, 1.4])
+
+
+def _config(measurement):
+    return CameraConfig(frame_id="cam", position=(0, 0, 0), orientation=(0, 0, 0, 1),
+                        intrinsics=(500, 510, 320, 240), distortion=(0,) * 5, min_score=0.3,
+                        person_height=1.75, height_ratio_max=2.0, measurement=measurement,
+                        sigma_obj=0.2, sigma_pixels=8.0, sigma_tag_offset=0.15)
+
+
+def _box_at(camera, point, score=0.9):
+    pixel, lam = camera.project(point)
+    height = 510.0 * 1.75 / lam
+    return Box(*camera.distort(pixel), 0.4 * height, height, score)
+
+
+def test_paper_measurement_back_projects_box_to_tag_x():
+    camera = aligned()
+    x_pred = np.array([1.0, 0.0, 8.0, 0.0])
+    box = _box_at(camera, [1.6, 8.0, 1.0])
+    observation = observe_box(box, x_pred, camera, _config("paper"), tag_height=1.0)
+    assert observation.z == pytest.approx(1.6)
+    assert np.array_equal(observation.H, [1, 0, 0, 0])
+    assert observation.R == pytest.approx(0.04)
+
+
+def test_image_plane_variance_grows_with_depth():
+    camera = tilted()
+    near = observe_box(_box_at(camera, [1.0, 3.0, 1.0]), np.array([1.0, 0, 3.0, 0]), camera,
+                       _config("image_plane"), 1.0)
+    far = observe_box(_box_at(camera, [1.0, 12.0, 1.0]), np.array([1.0, 0, 12.0, 0]), camera,
+                      _config("image_plane"), 1.0)
+    assert far.R > 2 * near.R
+    assert near.innovation(np.array([1.0, 0, 3.0, 0])) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_implausible_boxes_are_refused_with_reason():
+    camera = aligned()
+    x_pred = np.array([1.0, 0.0, 8.0, 0.0])
+    good = _box_at(camera, [1.0, 8.0, 1.0])
+    huge = Box(good.u, good.v, good.width * 4, good.height * 4, 0.9)
+    assert observe_box(huge, x_pred, camera, _config("paper"), 1.0) == "implausible_size"
+    weak = Box(good.u, good.v, good.width, good.height, 0.1)
+    assert observe_box(weak, x_pred, camera, _config("paper"), 1.0) == "low_score"
+    behind = np.array([1.0, 0.0, -5.0, 0.0])
+    assert observe_box(good, behind, camera, _config("paper"), 1.0) == "behind_camera"
