@@ -10,10 +10,12 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import Range
 
 from wsn_ranging_driver.driver_node import RangingDriver
 
@@ -47,19 +49,32 @@ class Pty:
 
 
 class RangeCollector(Node):
-    """Subscribes to a range topic (best effort, deep history) and keeps every message."""
+    """Subscribes to a range topic (best effort, deep history) and keeps every message as CDR bytes."""
 
     def __init__(self, context: rclpy.Context, topic: str) -> None:
         super().__init__("range_collector", context=context)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50000,
                          reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-        self.messages: list = []
-        self.create_subscription(self._type(), topic, self.messages.append, qos)
+        self.raw: list[bytes] = []
+        self.create_subscription(Range, topic, self.raw.append, qos, raw=True)
 
-    @staticmethod
-    def _type():
-        from sensor_msgs.msg import Range
-        return Range
+    def messages(self) -> list[Range]:
+        """The received messages, decoded."""
+        return [deserialize_message(data, Range) for data in self.raw]
+
+
+def write_frames(pty: Pty, frames: list, received: Callable[[], int], window: int = 800,
+                 batch: int = 20) -> None:
+    """Write emulated frames in batches, never more than ``window`` ranges ahead of the subscriber.
+
+    Best-effort delivery drops what a slow subscriber cannot take; the window makes the test
+    check that nothing is lost or duplicated by the driver, whatever the machine's speed."""
+    sent = 0
+    for i in range(0, len(frames), batch):
+        wait_for(lambda: received() >= sent - window, 10.0)
+        chunk = frames[i:i + batch]
+        pty.write(b"".join(f.data for f in chunk))
+        sent += sum(len(f.readings) for f in chunk)
 
 
 @contextlib.contextmanager
@@ -75,17 +90,19 @@ def ros_context() -> Iterator[rclpy.Context]:
 
 @contextlib.contextmanager
 def spinning(context: rclpy.Context, *nodes: Node) -> Iterator[None]:
-    """Spin nodes in a background executor thread."""
-    executor = MultiThreadedExecutor(num_threads=2, context=context)
-    for node in nodes:
+    """Spin each node in its own single-threaded executor thread (rclpy's fastest way)."""
+    executors = [SingleThreadedExecutor(context=context) for _ in nodes]
+    threads = []
+    for executor, node in zip(executors, nodes):
         executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
+        threads.append(threading.Thread(target=executor.spin, daemon=True))
+        threads[-1].start()
     try:
         yield
     finally:
-        executor.shutdown(timeout_sec=2.0)
-        thread.join(timeout=2.0)
+        for executor, thread in zip(executors, threads):
+            executor.shutdown(timeout_sec=2.0)
+            thread.join(timeout=2.0)
 
 
 def make_driver(context: rclpy.Context, **params) -> RangingDriver:
@@ -100,5 +117,5 @@ def wait_for(condition: Callable[[], bool], timeout_s: float) -> bool:
     while time.monotonic() < deadline:
         if condition():
             return True
-        time.sleep(0.02)
+        time.sleep(0.005)
     return condition()
