@@ -10,9 +10,10 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Optional, Sequence, TextIO
+from typing import Any, Iterable, Optional, Sequence, TextIO
 
 import cv2
+import numpy as np
 import yaml
 
 from .cli import OneLineParser, fail
@@ -55,10 +56,10 @@ def load_params(path: Path) -> tuple[HogParams, Any]:
     return params, parse_roi(section.get("roi_px", []))
 
 
-def run(reader: VideoReader, detector: Detector, roi: Any, out: TextIO) -> tuple[dict[int, list], float]:
+def run(frames: Iterable[np.ndarray], detector: Detector, roi: Any, out: TextIO) -> tuple[dict[int, list], float]:
     """Detect on every frame, writing rows to `out`; boxes per frame and the detector's seconds."""
     boxes, busy = {}, 0.0
-    for number, frame in enumerate(reader.frames(), 1):
+    for number, frame in enumerate(frames, 1):
         start = time.perf_counter()
         boxes[number] = detector.detect(frame, roi)
         busy += time.perf_counter() - start
@@ -91,7 +92,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     detector = DefaultHogDetector() if args.opencv_default else HogDetector(params)
     out = args.output.open("w") if args.output else sys.stdout
     try:
-        boxes, busy = run(reader, detector, roi, out)
+        boxes, busy = run(reader.frames(), detector, roi, out)
     finally:
         reader.close()
         if args.output:
