@@ -23,10 +23,11 @@ def run(*args, timeout=60):
     return subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.mark.parametrize("exe", ["people_detector", "video_source", "detect_video"])
-def test_every_executable_has_help(exe):
+@pytest.mark.parametrize("exe, documented", [("people_detector", "min_person_height_px (default 148.0)"),
+                                             ("video_source", "camera_info_file"), ("detect_video", "--gt")])
+def test_every_executable_has_help(exe, documented):
     done = run(exe, "--help")
-    assert done.returncode == 0 and f"usage: {exe}" in done.stdout
+    assert done.returncode == 0 and f"usage: {exe}" in done.stdout and documented in done.stdout
 
 
 @pytest.mark.parametrize("args, message", [

@@ -23,7 +23,7 @@ def fail(program: str, message: str) -> NoReturn:
     raise SystemExit(EXIT_USAGE)
 
 
-def run_node(program: str, description: str, make_node: Callable[[], Any],
+def run_node(program: str, description: str, make_node: Callable[[], Any], parameters: dict[str, tuple[Any, str]],
              argv: Optional[Sequence[str]] = None) -> int:
     """Start a ROS node: parse `--help`, init rclpy with `--ros-args`, spin until done or Ctrl-C."""
     import rclpy
@@ -32,8 +32,10 @@ def run_node(program: str, description: str, make_node: Callable[[], Any],
     from rclpy.utilities import remove_ros_args
 
     argv = list(sys.argv if argv is None else argv)
-    parser = OneLineParser(prog=program, description=description,
-                           epilog="ROS arguments: --ros-args [-p NAME:=VALUE] [--params-file FILE]")
+    table = "\n".join(f"  {name} (default {default!r}): {doc}" for name, (default, doc) in parameters.items())
+    parser = OneLineParser(prog=program, description=description, formatter_class=argparse.RawDescriptionHelpFormatter,
+                           epilog=f"ROS arguments: --ros-args [-p NAME:=VALUE] [--params-file FILE]\n\n"
+                                  f"parameters:\n{table}")
     try:
         own_args = remove_ros_args(argv)[1:]
     except Exception as exc:  # rclpy's RCLError for a bad --ros-args section or params file

@@ -84,8 +84,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         params, roi = load_params(args.params) if args.params else (HogParams(), None)
         reader = VideoReader(str(args.video))
-        truth_ok = args.gt is None or args.gt.is_file()
-        if not truth_ok:
+        if args.gt is not None and not args.gt.is_file():
             raise ParameterError(f"ground truth '{args.gt}' not found")
     except (ParameterError, VideoError) as exc:
         fail("detect_video", str(exc))

@@ -37,6 +37,7 @@ NODE_PARAMS: dict[str, tuple[Any, str]] = {
     "diagnostics_period_s": (1.0, "period of the diagnostics message, s"),
 }
 HOG_DEFAULTS = asdict(HogParams())
+ALL_PARAMS = {**NODE_PARAMS, **{k: (HOG_DEFAULTS[k], PARAM_DOCS[k]) for k in HOG_DEFAULTS}}
 
 
 class PeopleDetectorNode(Node):
@@ -45,8 +46,7 @@ class PeopleDetectorNode(Node):
     def __init__(self, detector: Optional[Detector] = None, **kwargs: Any) -> None:
         super().__init__("people_detector", **kwargs)
         self.done = Future()
-        specs = {**NODE_PARAMS, **{k: (HOG_DEFAULTS[k], PARAM_DOCS[k]) for k in HOG_DEFAULTS}}
-        values = declare_parameters(self, specs)
+        values = declare_parameters(self, ALL_PARAMS)
         self._check(values)
         self._roi = parse_roi(values["roi_px"])
         self._detector = detector or HogDetector(HogParams(**{k: values[k] for k in HOG_DEFAULTS}))
@@ -138,7 +138,7 @@ class PeopleDetectorNode(Node):
 
 def main(argv: Optional[list[str]] = None) -> int:
     """Console entry point of `people_detector`."""
-    return run_node("people_detector", __doc__.splitlines()[0], PeopleDetectorNode, argv)
+    return run_node("people_detector", __doc__.splitlines()[0], PeopleDetectorNode, ALL_PARAMS, argv)
 
 
 if __name__ == "__main__":

@@ -99,7 +99,7 @@ class VideoSourceNode(Node):
 
 def main(argv: Optional[list[str]] = None) -> int:
     """Console entry point of `video_source`."""
-    return run_node("video_source", __doc__.splitlines()[0], VideoSourceNode, argv)
+    return run_node("video_source", __doc__.splitlines()[0], VideoSourceNode, PARAMS, argv)
 
 
 if __name__ == "__main__":
