@@ -8,6 +8,7 @@ ROS one: z forward, x right, y down. Intrinsics come from sensor_msgs/CameraInfo
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Sequence
 
 import cv2
@@ -49,35 +50,44 @@ class CameraModel:
         return replace(self, K=np.asarray(K, dtype=float).reshape(3, 3),
                        D=np.asarray(D, dtype=float).ravel())
 
-    @property
+    @cached_property
     def R(self) -> np.ndarray:
         """Rotation world -> camera of the extrinsic matrix [R|t] (Eq. 16)."""
         return self.world_from_optical.T
 
-    @property
+    @cached_property
     def t(self) -> np.ndarray:
         """Translation of [R|t] (Eq. 16): the world origin in camera coordinates."""
         return -self.R @ self.position
 
-    @property
+    @cached_property
     def focal_length(self) -> float:
         """Mean focal length f of Eq. 15, pixels."""
         return float(0.5 * (self.K[0, 0] + self.K[1, 1]))
 
+    @cached_property
+    def _AR(self) -> np.ndarray:
+        return self.K @ self.R
+
+    @cached_property
+    def _back_projection(self) -> tuple[np.ndarray, np.ndarray]:
+        """((AR)^T (AR))^-1 (AR)^T and A t of Eq. 18, fixed for a camera: computed once."""
+        AR = self._AR
+        return np.linalg.solve(AR.T @ AR, AR.T), self.K @ self.t
+
     def project(self, point_world: np.ndarray) -> tuple[np.ndarray, float]:
         """Eq. 14: lambda p_C = A [R|t] p_W; returns the pixel (u, v) and lambda (depth, m)."""
-        homogeneous = self.K @ (self.R @ np.asarray(point_world, dtype=float) + self.t)
+        homogeneous = self._AR @ np.asarray(point_world, dtype=float) + self._back_projection[1]
         lam = float(homogeneous[2])
         return homogeneous[:2] / lam, lam
 
     def back_project(self, pixel: Sequence[float], lam: float) -> np.ndarray:
         """Eq. 17-18: the world point seen at `pixel` with homogeneous scale `lam`.
 
-        Solves (A R) p_W = lambda p_C - A t by the normal equation of Eq. 18 (least squares).
+        Solves (A R) p_W = lambda p_C - A t by the normal equation of Eq. 18.
         """
-        AR = self.K @ self.R
-        rhs = lam * np.array([pixel[0], pixel[1], 1.0]) - self.K @ self.t
-        return np.linalg.lstsq(AR, rhs, rcond=None)[0]
+        normal_inverse, At = self._back_projection
+        return normal_inverse @ (lam * np.array([pixel[0], pixel[1], 1.0]) - At)
 
     def projection_jacobian(self, point_world: np.ndarray) -> np.ndarray:
         """2x3 Jacobian d(u, v)/d p_W of the projection at a world point."""

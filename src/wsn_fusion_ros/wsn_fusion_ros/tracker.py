@@ -230,4 +230,4 @@ class TagTracker:
         return best
 
     def _estimate(self, camera_used: bool) -> Estimate:
-        return Estimate(self.stamp, self.x.copy(), self.P.copy(), camera_used)
+        return Estimate(self.stamp, self.x, self.P, camera_used)  # updates replace, never mutate
