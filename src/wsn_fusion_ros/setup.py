@@ -21,8 +21,11 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "fusion_node = wsn_fusion_ros.fusion_node:main",
             "simulate = wsn_fusion_ros.simulate:main",
             "evaluate = wsn_fusion_ros.evaluate:main",
+            "bag_play = wsn_fusion_ros.bag_play:main",
+            "bag_record = wsn_fusion_ros.bag_record:main",
         ],
     },
 )
