@@ -1,6 +1,7 @@
 """people_detector executables: --help, one-line errors with exit code 2, detect_video output and scores."""
 import io
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -112,3 +113,15 @@ def test_tuned_beats_opencv_defaults_on_the_full_tud_campus_video():
     assert results["tuned"][0] > results["default"][0] + 0.2
     assert results["tuned"][1] >= 2 * results["default"][1]
 
+
+
+@pytest.mark.parametrize("exe, args", [("people_detector", []),
+                                       ("video_source", ["-p", "loop:=true", "-p", "rate_hz:=10.0"])])
+def test_ctrl_c_exits_cleanly(exe, args, tmp_path):
+    params = ["-p", f"source:={clip(tmp_path / 'clip.avi')}"] if exe == "video_source" else []
+    proc = subprocess.Popen([str(BIN / exe), "--ros-args", *params, *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    started = proc.stderr.readline()  # the node's first log line says it runs
+    proc.send_signal(signal.SIGINT)
+    _, rest = proc.communicate(timeout=20)
+    assert "[INFO]" in started and proc.returncode == 0 and "Traceback" not in rest
