@@ -42,10 +42,9 @@ def run_node(program: str, description: str, make_node: Callable[[], Any], param
         fail(program, f"bad ROS arguments: {str(exc).splitlines()[0]}")
     parser.parse_args(own_args)
     rclpy.init(args=argv)
-    node = None
+    node, executor = None, SingleThreadedExecutor()
     try:
         node = make_node()
-        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin_until_future_complete(node.done)
     except (ParameterError, ParameterException) as exc:
@@ -53,6 +52,7 @@ def run_node(program: str, description: str, make_node: Callable[[], Any], param
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.shutdown()  # before rclpy shuts down, or the executor's clean-up fails at exit
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
