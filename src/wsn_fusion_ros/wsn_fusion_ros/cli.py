@@ -5,6 +5,8 @@ import argparse
 import sys
 from typing import Callable, Sequence
 
+import yaml
+
 from .bagio import BagError
 from .params import ParamError
 
@@ -33,3 +35,20 @@ def strip_ros_args(argv: Sequence[str]) -> list[str]:
     """Command-line arguments without a trailing `--ros-args ...` block."""
     argv = list(argv)
     return argv[: argv.index("--ros-args")] if "--ros-args" in argv else argv
+
+
+def params_file_problem(argv: Sequence[str]) -> str | None:
+    """Why a `--params-file` given after `--ros-args` cannot be read, or None.
+
+    rcl reports this itself in several lines; checking first keeps the error to one line.
+    """
+    argv = list(argv)
+    for index, arg in enumerate(argv[:-1]):
+        if arg == "--params-file":
+            path = argv[index + 1]
+            try:
+                with open(path, encoding="utf-8") as handle:
+                    yaml.safe_load(handle)
+            except (OSError, yaml.YAMLError) as error:
+                return f"--params-file {path}: {str(error).strip().splitlines()[0]}"
+    return None

@@ -106,7 +106,22 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("camera.sigma_tag_offset", float, 0.15, "image_plane measurement: spread of the tag "
               "around the box centre (hand vs body), m", _positive),
 )
-SPECS = {spec.name: spec for spec in SCHEMA}
+NODE_SCHEMA: tuple[ParamSpec, ...] = (
+    ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "
+              "applied in stamp order; 0 applies each on arrival", _non_negative),
+    ParamSpec("time_jump", float, 1.0, "fusion_node: a stamp this far (s) behind the newest resets "
+              "the filters (bag looped, clock reset)", _positive),
+    ParamSpec("sensor_timeout", float, 1.0, "fusion_node: with no range for this long (s) the "
+              "output is predict-only and flagged in diagnostics", _positive),
+    ParamSpec("output_period", float, 0.1, "fusion_node: period (s) of the predict-only output "
+              "while ranges are missing", _positive),
+    ParamSpec("diagnostics_period", float, 1.0, "fusion_node: diagnostics period, s", _positive),
+    ParamSpec("tag_height_sigma", float, 0.1, "fusion_node: standard deviation of the tag height "
+              "in the published covariance, m", _positive),
+    ParamSpec("publish_debug_image", bool, False, "fusion_node: overlay the projected predicted tag "
+              "position on camera/image_raw as camera/debug_image (Fig. 4a)"),
+)
+SPECS = {spec.name: spec for spec in SCHEMA + NODE_SCHEMA}
 
 
 @dataclass(frozen=True)
@@ -197,6 +212,9 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
     unknown = [k for k in flat if k not in SPECS and not k.startswith(ANCHOR_PREFIX)]
     if unknown:
         raise ParamError(f"{unknown[0]}: unknown parameter")
+    for spec in NODE_SCHEMA:
+        if spec.name in flat:
+            _checked(spec, flat[spec.name])
     values = {spec.name: _checked(spec, flat.get(spec.name, spec.default)) for spec in SCHEMA}
     anchors = _anchors(flat)
     camera_given = any(k.startswith("camera.") for k in flat)
@@ -212,6 +230,11 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
         raise ParamError("tag_ids: must be a non-empty list of tag id strings")
     plain = {k: _tuple(v) for k, v in values.items() if "." not in k}
     return FusionConfig(anchors=anchors, camera=camera, **plain)
+
+
+def node_settings(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """Validated fusion_node-only settings {name: value} (defaults filled in)."""
+    return {spec.name: _checked(spec, flat.get(spec.name, spec.default)) for spec in NODE_SCHEMA}
 
 
 def _anchors(flat: Mapping[str, Any]) -> dict[str, tuple[float, float, float]]:

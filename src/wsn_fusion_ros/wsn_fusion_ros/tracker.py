@@ -73,6 +73,14 @@ class TagTracker:
         """True once the filter has a state."""
         return self.x is not None
 
+    def predicted(self, stamp: float) -> Estimate | None:
+        """The state predicted to `stamp` without changing the filter (None before the start)."""
+        if not self.initialised:
+            return None
+        x, P = motion.predict(self.x, self.P, max(0.0, stamp - self.stamp),
+                              self.config.process_noise_q)
+        return Estimate(max(stamp, self.stamp), x, P, False)
+
     def add_range(self, m: RangeMeasurement) -> Estimate | None:
         """Feed one range; returns the new estimate, or None when it was rejected or buffered."""
         reason = self._range_problem(m)

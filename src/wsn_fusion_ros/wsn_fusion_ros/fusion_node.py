@@ -1,0 +1,238 @@
+"""`fusion_node`: the live EKF fusion of ranges and person detections (thin ROS shell over live.py).
+
+Subscribes `tags/<tag_id>/ranges`, `camera/detections` and `camera/camera_info`; publishes
+`fused_pose`, `odometry`, `wsn_pose` (one set under `tags/<tag_id>/` per tag when several are
+tracked), `anchors` with the covariance ellipses, and `diagnostics`.
+"""
+from __future__ import annotations
+
+import array
+import sys
+import time
+from collections import Counter
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, PointCloud2, Range
+from visualization_msgs.msg import MarkerArray
+
+from people_detector.detections import DetectionsFormatError, decode
+
+from . import messages
+from .bagio import stamp_seconds
+from .cli import params_file_problem
+from .evaluation import camera_model, range_from_msg, ranges_topic
+from .live import LiveFusion, Output
+from .params import NODE_SCHEMA, SCHEMA, ParamError, ParamSpec, build_config, node_settings
+
+NAME = "fusion_node"
+ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
+RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def declare_parameters(node: Node) -> dict:
+    """Declare the schema (with descriptions) over the overrides; returns flat {name: value}."""
+    flat = {}
+    for name, parameter in node.get_parameters_by_prefix("").items():
+        if name not in ROS_OWN_PARAMETERS and not name.startswith("qos_overrides."):
+            flat[name] = _plain(parameter.value)
+    for spec in SCHEMA + NODE_SCHEMA:
+        value = flat.get(spec.name, spec.default)
+        if node.has_parameter(spec.name):
+            node.undeclare_parameter(spec.name)
+        node.declare_parameter(spec.name, value, _descriptor(spec))
+    return flat
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    return ParameterDescriptor(description=spec.description, dynamic_typing=True)
+
+
+def _plain(value: object) -> object:
+    return list(value) if isinstance(value, (array.array, tuple)) else value
+
+
+class FusionNode(Node):
+    """ROS wiring of LiveFusion."""
+
+    def __init__(self) -> None:
+        super().__init__(NAME, automatically_declare_parameters_from_overrides=True)
+        flat = declare_parameters(self)
+        self.config = build_config(flat)
+        self.settings = node_settings(flat)
+        self.camera = camera_model(self.config, None)
+        self.fusion = LiveFusion(self.config, self.camera, self.settings["reorder_window"],
+                                 self.settings["time_jump"])
+        self.counts: Counter[str] = Counter()
+        self.last_range: dict[str, float] = {}
+        self.last_detection: float | None = None
+        self.published: Counter[str] = Counter()
+        self._make_publishers()
+        self._make_subscriptions()
+        self.create_timer(max(self.settings["reorder_window"] / 2, 0.005), self._flush)
+        self.create_timer(self.settings["output_period"], self._watch_ranges)
+        self.create_timer(self.settings["diagnostics_period"], self._publish_diagnostics)
+        self.anchors_pub.publish(messages.anchor_markers(self.config.anchors,
+                                                         self.config.world_frame))
+
+    def _prefix(self, tag_id: str) -> str:
+        return "" if len(self.config.tag_ids) == 1 else f"tags/{tag_id}/"
+
+    def _make_publishers(self) -> None:
+        self.pose_pub, self.odom_pub, self.wsn_pub = {}, {}, {}
+        for tag in self.config.tag_ids:
+            prefix = self._prefix(tag)
+            self.pose_pub[tag] = self.create_publisher(PoseWithCovarianceStamped,
+                                                       prefix + "fused_pose", RELIABLE)
+            self.odom_pub[tag] = self.create_publisher(Odometry, prefix + "odometry", RELIABLE)
+            self.wsn_pub[tag] = self.create_publisher(PoseWithCovarianceStamped,
+                                                      prefix + "wsn_pose", RELIABLE)
+        self.anchors_pub = self.create_publisher(MarkerArray, "anchors", LATCHED)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+
+    def _make_subscriptions(self) -> None:
+        for tag in self.config.tag_ids:
+            self.create_subscription(Range, ranges_topic(tag), self._on_range_of(tag),
+                                     qos_profile_sensor_data)
+        if self.config.camera is not None:
+            self.create_subscription(PointCloud2, "camera/detections", self._on_detections, RELIABLE)
+            self.create_subscription(CameraInfo, "camera/camera_info", self._on_camera_info,
+                                     qos_profile_sensor_data)
+
+    def _on_range_of(self, tag_id: str):
+        def on_range(msg: Range) -> None:
+            self.last_range[tag_id] = time.monotonic()
+            self._publish(self.fusion.add_range(tag_id, range_from_msg(msg), time.monotonic()))
+        return on_range
+
+    def _on_detections(self, msg: PointCloud2) -> None:
+        if msg.header.frame_id != self.config.camera.frame_id:
+            self.counts["rejected_detections.unknown_camera_frame"] += 1
+            return
+        try:
+            boxes = decode(msg)
+        except DetectionsFormatError:
+            self.counts["rejected_detections.malformed"] += 1
+            return
+        self.last_detection = time.monotonic()
+        self._publish(self.fusion.add_detections(stamp_seconds(msg.header), boxes, time.monotonic()))
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        if msg.k[0] <= 0.0:
+            self.counts["rejected_camera_info.uncalibrated"] += 1
+            return
+        camera = self.camera.with_intrinsics(msg.k, msg.d)
+        if not (camera.K == self.camera.K).all() or list(camera.D) != list(self.camera.D):
+            self.camera = camera
+            self.fusion.set_camera(camera)
+            self.counts["camera_info_updates"] += 1
+
+    def _flush(self) -> None:
+        self._publish(self.fusion.flush(time.monotonic()))
+
+    def _publish(self, outputs: list[Output]) -> None:
+        for output in outputs:
+            self._publish_estimate(output.tag_id, output.filter, output.estimate)
+
+    def _publish_estimate(self, tag_id: str, which: str, estimate) -> None:
+        frame, height = self.config.world_frame, self.config.tag_height
+        sigma_z = self.settings["tag_height_sigma"]
+        if which == "wsn":
+            self.wsn_pub[tag_id].publish(messages.pose_message(estimate, frame, height, sigma_z))
+        else:
+            self.pose_pub[tag_id].publish(messages.pose_message(estimate, frame, height, sigma_z))
+            self.odom_pub[tag_id].publish(messages.odometry_message(estimate, frame, tag_id, height,
+                                                                    sigma_z))
+        self.published[which] += 1
+
+    def _watch_ranges(self) -> None:
+        """Predict-only output for tags whose ranges stopped (sensor_timeout)."""
+        now_wall, now = time.monotonic(), self.get_clock().now().nanoseconds * 1e-9
+        for tag_id, tracker in self.fusion.fused.items():
+            last = self.last_range.get(tag_id)
+            if last is None or now_wall - last < self.settings["sensor_timeout"]:
+                continue
+            estimate = tracker.predicted(max(now, tracker.stamp or now))
+            if estimate is not None:
+                self.counts[f"predict_only.{tag_id}"] += 1
+                self._publish_estimate(tag_id, "fused", estimate)
+
+    def _publish_diagnostics(self) -> None:
+        array_msg = DiagnosticArray()
+        array_msg.header.stamp = self.get_clock().now().to_msg()
+        now = time.monotonic()
+        for tag_id, tracker in self.fusion.fused.items():
+            last = self.last_range.get(tag_id)
+            stale = last is None or now - last >= self.settings["sensor_timeout"]
+            status = DiagnosticStatus(name=f"{self.get_name()}: {tag_id}", hardware_id=tag_id)
+            status.level = DiagnosticStatus.WARN if stale else DiagnosticStatus.OK
+            status.message = "no ranges: predict only" if stale else "tracking"
+            values = {**tracker.counts, **self.fusion.counts, **self.counts,
+                      "initialised": tracker.initialised,
+                      "seconds_since_range": "never" if last is None else f"{now - last:.2f}",
+                      "seconds_since_detection": "never" if self.last_detection is None
+                      else f"{now - self.last_detection:.2f}",
+                      "published_fused": self.published["fused"],
+                      "published_wsn": self.published["wsn"]}
+            if tracker.initialised:
+                values["sigma_x_m"] = f"{tracker.P[0, 0] ** 0.5:.3f}"
+                values["sigma_y_m"] = f"{tracker.P[2, 2] ** 0.5:.3f}"
+            status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+            array_msg.status.append(status)
+        self.diagnostics_pub.publish(array_msg)
+
+
+def usage() -> str:
+    """--help text: the parameters with their defaults and descriptions."""
+    lines = [f"usage: {NAME} [--help] [--ros-args --params-file FILE | -p NAME:=VALUE ...]", "",
+             __doc__.strip(), "", "parameters (ROS params YAML, section fusion_node or /**):",
+             "  anchors.<frame_id>: [x, y, z]  anchor positions, m (at least 3)"]
+    lines += [f"  {s.name} (default {s.default!r}): {s.description}" for s in SCHEMA + NODE_SCHEMA]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point (`ros2 run wsn_fusion_ros fusion_node`)."""
+    args = sys.argv if argv is None else argv
+    own = args[1: args.index("--ros-args")] if "--ros-args" in args else args[1:]
+    if "-h" in own or "--help" in own:
+        print(usage())
+        return 0
+    if own:
+        print(f"{NAME}: error: unexpected arguments {' '.join(own)} (see --help)", file=sys.stderr)
+        return 2
+    problem = params_file_problem(args)
+    if problem:
+        print(f"{NAME}: error: {problem}", file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=args)
+    except Exception as error:  # rclpy reports a bad --params-file or --ros-args this way
+        print(f"{NAME}: error: {str(error).strip().splitlines()[0]}", file=sys.stderr)
+        return 2
+    try:
+        node = FusionNode()
+    except ParamError as error:
+        print(f"{NAME}: error: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,109 @@
+"""The live fusion loop without ROS: a reorder window in front of the trackers of every tag.
+
+Measurements arrive from the network out of stamp order now and then. They wait in a short
+window (seconds of arrival time) and are applied in stamp order, ranges before detections on equal
+stamps, exactly as `evaluate` applies a bag. One older than what was already applied is dropped
+and counted; one older by more than `time_jump` seconds means time went back (a bag looped, a
+clock reset): every filter starts again, as robot_localization's reset_on_time_jump.
+"""
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import itertools
+from collections import Counter
+from dataclasses import dataclass
+from typing import Sequence
+
+from people_detector.detections import Box
+
+from .camera import CameraModel
+from .params import FusionConfig
+from .tracker import Estimate, RangeMeasurement, TagTracker
+
+RANGE, DETECTIONS = 0, 1
+
+
+@dataclass(frozen=True)
+class Output:
+    """An estimate to publish: which tag, which filter (`fused` or `wsn`), the estimate."""
+
+    tag_id: str
+    filter: str
+    estimate: Estimate
+
+
+class LiveFusion:
+    """Fused and WSN-only trackers per tag, fed through one reorder window."""
+
+    def __init__(self, config: FusionConfig, camera: CameraModel | None, reorder_window: float,
+                 time_jump: float) -> None:
+        self.config = config
+        self.reorder_window = reorder_window
+        self.time_jump = time_jump
+        self.fused = {tag: TagTracker(config, camera) for tag in config.tag_ids}
+        wsn_config = dataclasses.replace(config, camera=None)
+        self.wsn = {tag: TagTracker(wsn_config, None) for tag in config.tag_ids}
+        self.counts: Counter[str] = Counter()
+        self._queue: list = []
+        self._order = itertools.count()
+        self.last_applied: float | None = None
+        self.newest_seen: float | None = None
+
+    def set_camera(self, camera: CameraModel) -> None:
+        """New camera model (e.g. intrinsics from a CameraInfo) for every fused tracker."""
+        for tracker in self.fused.values():
+            tracker.camera = camera if self.config.camera is not None else None
+
+    def add_range(self, tag_id: str, m: RangeMeasurement, arrival: float) -> list[Output]:
+        """Queue a range of a tag; returns what became ready to publish."""
+        return self._add(m.stamp, RANGE, (tag_id, m), arrival)
+
+    def add_detections(self, stamp: float, boxes: Sequence[Box], arrival: float) -> list[Output]:
+        """Queue one processed camera frame; returns what became ready to publish."""
+        return self._add(stamp, DETECTIONS, list(boxes), arrival)
+
+    def flush(self, now: float) -> list[Output]:
+        """Apply every queued measurement that has waited the reorder window (arrival clock)."""
+        outputs = []
+        while self._queue and now - self._queue[0][3] >= self.reorder_window:
+            outputs += self._apply(*_pop(self._queue))
+        return outputs
+
+    def _add(self, stamp: float, kind: int, payload: object, arrival: float) -> list[Output]:
+        if self.newest_seen is not None and stamp < self.newest_seen - self.time_jump:
+            self._reset()
+        self.newest_seen = stamp if self.newest_seen is None else max(self.newest_seen, stamp)
+        if self.last_applied is not None and stamp < self.last_applied:
+            self.counts["dropped_late"] += 1
+            return []
+        heapq.heappush(self._queue, (stamp, kind, next(self._order), arrival, payload))
+        return self.flush(arrival)
+
+    def _reset(self) -> None:
+        self.counts["time_jump_resets"] += 1
+        for tracker in [*self.fused.values(), *self.wsn.values()]:
+            tracker.reset()
+        self._queue.clear()
+        self.last_applied = self.newest_seen = None
+
+    def _apply(self, stamp: float, kind: int, payload: object) -> list[Output]:
+        self.last_applied = stamp
+        outputs = []
+        if kind == RANGE:
+            tag_id, m = payload
+            for name, trackers in (("fused", self.fused), ("wsn", self.wsn)):
+                estimate = trackers[tag_id].add_range(m)
+                if estimate is not None:
+                    outputs.append(Output(tag_id, name, estimate))
+            return outputs
+        for tag_id, tracker in self.fused.items():
+            estimate = tracker.add_detections(stamp, payload)
+            if estimate is not None:
+                outputs.append(Output(tag_id, "fused", estimate))
+        return outputs
+
+
+def _pop(queue: list) -> tuple[float, int, object]:
+    stamp, kind, _, _, payload = heapq.heappop(queue)
+    return stamp, kind, payload
