@@ -83,8 +83,8 @@ class BagWriter:
 
 def open_reader(path: str | Path) -> AnyReader:
     """An opened AnyReader, or BagError with the reason in one line."""
-    reader = AnyReader([Path(path)], default_typestore=TYPESTORE)
     try:
+        reader = AnyReader([Path(path)], default_typestore=TYPESTORE)
         reader.open()
     except Exception as error:  # rosbags raises several types for unreadable bags
         raise BagError(f"{path}: not a readable rosbag2 bag ({str(error).splitlines()[0]})") from None
@@ -116,3 +116,61 @@ def read_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iter
 def stamp_seconds(header: Any) -> float:
     """A std_msgs/Header stamp in seconds (rclpy and rosbags messages alike)."""
     return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+@dataclass(frozen=True)
+class RawMessage:
+    """One undecoded message: topic, type name, log time (ns) and its CDR bytes."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """A recorded topic: its type and the QoS profiles its publishers offered (maybe none)."""
+
+    topic: str
+    msgtype: str
+    offered_qos: tuple[Qos, ...]
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    """What a player needs to know before reading: time span (ns) and the recorded topics."""
+
+    start_ns: int
+    end_ns: int
+    topics: dict[str, TopicInfo]
+
+
+def bag_info(path: str | Path) -> BagInfo:
+    """Time span and topics (type, offered QoS) of a bag."""
+    reader = open_reader(path)
+    try:
+        topics: dict[str, TopicInfo] = {}
+        for c in reader.connections:
+            offers = tuple(getattr(c.ext, "offered_qos_profiles", ()))
+            known = topics.get(c.topic)
+            topics[c.topic] = TopicInfo(c.topic, c.msgtype,
+                                        (known.offered_qos if known else ()) + offers)
+        return BagInfo(reader.start_time, reader.end_time, topics)
+    finally:
+        reader.close()
+
+
+def read_raw(path: str | Path, topics: Iterable[str] | None = None,
+             start_ns: int | None = None) -> Iterator[RawMessage]:
+    """Undecoded messages of the given topics (all when None) from start_ns on, in log-time order."""
+    reader = open_reader(path)
+    try:
+        wanted = set(topics) if topics is not None else None
+        connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        if not connections:  # AnyReader reads every connection when given none
+            return
+        for connection, log_time, raw in reader.messages(connections=connections, start=start_ns):
+            yield RawMessage(connection.topic, connection.msgtype, log_time, bytes(raw))
+    finally:
+        reader.close()

@@ -1,0 +1,147 @@
+"""`bag_play`: publish a rosbag2 bag's raw messages with their recorded types and QoS, and /clock.
+
+The player never decodes a message: the CDR bytes of the bag go onto the wire as recorded, paced
+by the recorded log times (scaled by --rate), while /clock carries the bag time so that nodes
+with `use_sim_time` follow the bag.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from . import bagio, cli
+from .bag_graph import OneLineParser, message_class, own_args, to_profile
+from .bag_plan import Pacer, adapted_qos, playback_start_ns, select_topics
+
+PROG = "bag_play"
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclcpp ClockQoS
+
+
+class Player:
+    """Publishes the selected topics of one bag, paced, with /clock; one pass per `play_once`."""
+
+    def __init__(self, node: Node, bag: Path, topics: Sequence[bagio.TopicInfo], start_ns: int,
+                 rate: float, clock_hz: float) -> None:
+        self._node = node
+        self._bag = bag
+        self._start_ns = start_ns
+        self._rate = rate
+        self._clock_period = 1.0 / clock_hz
+        self._next_clock = 0.0
+        self._clock = node.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self._publishers = self._create_publishers(topics)
+
+    def _create_publishers(self, topics: Sequence[bagio.TopicInfo]) -> dict[str, Publisher]:
+        """One publisher per topic whose type is installed, with its recorded QoS."""
+        publishers = {}
+        for info in topics:
+            try:
+                msg_class = message_class(info.msgtype)
+            except ValueError as error:
+                self._node.get_logger().warning(f"{info.topic} not played: {error}")
+                continue
+            publishers[info.topic] = self._node.create_publisher(
+                msg_class, info.topic, to_profile(adapted_qos(info.offered_qos)))
+        if not publishers:
+            raise ValueError(f"{self._bag}: none of the selected topics has an installed type")
+        return publishers
+
+    def play_once(self, wall_start: float) -> int:
+        """Publish one pass from the start time, the first message due at wall_start.
+
+        Returns the number of messages published; stops early when ROS shuts down.
+        """
+        pacer = Pacer(self._start_ns, wall_start, self._rate)
+        published = 0
+        for message in bagio.read_raw(self._bag, self._publishers, self._start_ns):
+            if not self._wait_until(pacer, message.log_time_ns):
+                break
+            self._publishers[message.topic].publish(message.data)
+            published += 1
+        return published
+
+    def _wait_until(self, pacer: Pacer, log_time_ns: int) -> bool:
+        """Sleep until a message is due, publishing /clock meanwhile; False on shutdown."""
+        due = pacer.due(log_time_ns)
+        while rclpy.ok():
+            now = time.monotonic()
+            if now >= self._next_clock:
+                bag_now = min(max(pacer.bag_time_ns(now), self._start_ns), log_time_ns)
+                self._publish_clock(bag_now)
+                self._next_clock = now + self._clock_period
+            if now >= due:
+                return True
+            time.sleep(min(due, self._next_clock) - now)
+        return False
+
+    def _publish_clock(self, bag_time_ns: int) -> None:
+        sec, nanosec = divmod(bag_time_ns, 1_000_000_000)
+        self._clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+
+
+def build_parser() -> OneLineParser:
+    """The command line of bag_play."""
+    parser = OneLineParser(prog=PROG, description=(
+        "Play a rosbag2 bag (MCAP or sqlite3) through DDS: each topic's raw messages with its "
+        "recorded type and QoS, paced by the recorded log times, and /clock with the bag time "
+        "(for nodes with use_sim_time). ROS arguments go after --ros-args."))
+    parser.add_argument("bag", type=Path, help="bag folder (with metadata.yaml) or bag file")
+    parser.add_argument("--rate", type=float, default=1.0,
+                        help="playback speed factor (default 1.0; 10 = ten times faster)")
+    parser.add_argument("--loop", action="store_true", help="play the bag again and again")
+    parser.add_argument("--topics", nargs="+", metavar="TOPIC",
+                        help="play only these topics (default: all)")
+    parser.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                        help="start S seconds into the bag (default 0)")
+    parser.add_argument("--delay", type=float, default=1.0, metavar="S",
+                        help="wait S seconds (wall) before the first message so that subscribers "
+                        "discover the publishers (default 1.0)")
+    parser.add_argument("--clock-rate", type=float, default=40.0, metavar="HZ",
+                        help="how often /clock is published, wall clock (default 40)")
+    return parser
+
+
+def play(args: argparse.Namespace, argv: Sequence[str]) -> None:
+    """Check the arguments and the bag, then play it until done or interrupted."""
+    for name in ("rate", "clock_rate"):
+        if getattr(args, name) <= 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0")
+    if args.delay < 0:
+        raise ValueError("--delay must be >= 0")
+    info = bagio.bag_info(args.bag)
+    topics = [info.topics[t] for t in select_topics(info.topics, args.topics)]
+    start_ns = playback_start_ns(info, args.start_offset)
+    rclpy.init(args=[PROG, *argv])
+    node = rclpy.create_node(PROG)
+    try:
+        player = Player(node, args.bag, topics, start_ns, args.rate, args.clock_rate)
+        wall_start = time.monotonic() + args.delay
+        while player.play_once(wall_start) and args.loop and rclpy.ok():
+            wall_start = time.monotonic()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(own_args(argv))
+    return cli.run(PROG, lambda: play(args, argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
