@@ -63,8 +63,8 @@ def _plain(value: object) -> object:
 class FusionNode(Node):
     """ROS wiring of LiveFusion."""
 
-    def __init__(self) -> None:
-        super().__init__(NAME, automatically_declare_parameters_from_overrides=True)
+    def __init__(self, **node_options) -> None:
+        super().__init__(NAME, automatically_declare_parameters_from_overrides=True, **node_options)
         flat = declare_parameters(self)
         self.config = build_config(flat)
         self.settings = node_settings(flat)

@@ -1,0 +1,86 @@
+"""The live loop without ROS: reorder window, late drops, time-jump reset, same result as a bag."""
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wsn_fusion_ros.evaluation import camera_model, load_bag, run_tracker
+from wsn_fusion_ros.live import LiveFusion
+from wsn_fusion_ros.params import build_config, load_params_file
+from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
+
+ROOT = Path(__file__).resolve().parents[1]
+BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    config = build_config(load_params_file(PARAMS))
+    data = load_bag(BAG, config.tag_ids)
+    return config, data
+
+
+def _feed(live, events, jitter, rng):
+    """Feed events with arrival = stamp + random network delay (< jitter), in arrival order."""
+    arrivals = [(e[0] + rng.uniform(0, jitter), e) for e in events]
+    outputs = []
+    for arrival, (stamp, kind, payload) in sorted(arrivals, key=lambda a: a[0]):
+        if kind == "range":
+            outputs += live.add_range("tag_1", payload, arrival)
+        else:
+            outputs += live.add_detections(stamp, payload, arrival)
+    return outputs + live.flush(float("inf"))
+
+
+def _events(data):
+    return sorted([(m.stamp, "range", m) for m in data.ranges["tag_1"]]
+                  + [(s, "frame", b) for s, b in data.frames], key=lambda e: (e[0], e[1] != "range"))
+
+
+def test_reorder_window_restores_stamp_order_and_matches_offline(setup):
+    config, data = setup
+    offline = run_tracker(TagTracker(config, camera_model(config, data.camera_info)),
+                          data.ranges["tag_1"], data.frames)
+    live = LiveFusion(config, camera_model(config, data.camera_info), reorder_window=0.05,
+                      time_jump=1.0)
+    outputs = _feed(live, _events(data), jitter=0.03, rng=np.random.default_rng(2))
+    fused = [o.estimate for o in outputs if o.filter == "fused"]
+    assert live.counts["dropped_late"] == 0
+    assert len(fused) == len(offline)
+    assert all(np.array_equal(a.x, b.x) for a, b in zip(fused, offline))
+    wsn = [o for o in outputs if o.filter == "wsn"]
+    assert len(wsn) > 0.9 * len(data.ranges["tag_1"])
+
+
+def test_without_window_late_measurements_are_dropped_and_counted(setup):
+    config, data = setup
+    live = LiveFusion(config, None, reorder_window=0.0, time_jump=1.0)
+    _feed(live, _events(data), jitter=0.1, rng=np.random.default_rng(2))
+    assert live.counts["dropped_late"] > 0
+
+
+def test_time_jump_back_resets_filters():
+    config = build_config({"anchors.a": [0, 0, 2], "anchors.b": [3, 0, 2], "anchors.c": [0, 4, 2],
+                           "camera.enabled": False, "start_ranges": 3})
+    live = LiveFusion(config, None, reorder_window=0.0, time_jump=1.0)
+    for t in np.arange(100.0, 101.0, 0.1):
+        for anchor in "abc":
+            live.add_range("tag_1", RangeMeasurement(t, anchor, 2.0, 0.01), t)
+    assert live.fused["tag_1"].initialised
+    live.add_range("tag_1", RangeMeasurement(50.0, "a", 2.0, 0.01), 101.5)
+    assert live.counts["time_jump_resets"] == 1
+    assert not live.fused["tag_1"].initialised
+    assert live.counts["dropped_late"] == 0
+
+
+def test_predicted_output_moves_with_velocity_and_leaves_filter_alone():
+    config = build_config({"anchors.a": [0, 0, 2], "anchors.b": [3, 0, 2], "anchors.c": [0, 4, 2],
+                           "camera.enabled": False, "start": "fixed"})
+    tracker = TagTracker(dataclasses.replace(config), None)
+    tracker.add_range(RangeMeasurement(10.0, "a", 2.0, 0.01))
+    tracker.x = np.array([1.0, 0.5, 1.0, 0.0])
+    ahead = tracker.predicted(12.0)
+    assert ahead.x[0] == pytest.approx(2.0)
+    assert ahead.P[0, 0] > tracker.P[0, 0]
+    assert tracker.stamp == 10.0

@@ -1,0 +1,143 @@
+"""fusion_node spun in-process with real rclpy publishers and subscribers."""
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, PointCloud2, Range
+from visualization_msgs.msg import MarkerArray
+
+from wsn_fusion_ros import bagio
+from wsn_fusion_ros.evaluate import evaluate
+from wsn_fusion_ros.fusion_node import FusionNode
+
+ROOT = Path(__file__).resolve().parents[1]
+BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"
+RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+TYPES = {"/tags/tag_1/ranges": (Range, qos_profile_sensor_data),
+         "/camera/detections": (PointCloud2, RELIABLE),
+         "/camera/camera_info": (CameraInfo, qos_profile_sensor_data)}
+
+
+@pytest.fixture
+def graph():
+    """A private rclpy context with fusion_node configured from the bundled hallway params."""
+    def start(*extra):
+        context = rclpy.Context()
+        rclpy.init(context=context, args=["--ros-args", "--params-file", str(PARAMS), *extra])
+        executor = SingleThreadedExecutor(context=context)
+        fusion = FusionNode(context=context)
+        peer = rclpy.create_node("peer", context=context)
+        executor.add_node(fusion)
+        executor.add_node(peer)
+        started.append((context, executor, fusion, peer))
+        return executor, fusion, peer
+    started = []
+    yield start
+    for context, executor, fusion, peer in started:
+        executor.shutdown()
+        fusion.destroy_node()
+        peer.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def spin_for(executor, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+
+
+def collect(peer, topic, msg_type, qos=QoSProfile(depth=10000, reliability=QoSReliabilityPolicy.RELIABLE)):
+    received = []
+    peer.create_subscription(msg_type, topic, received.append, qos)
+    return received
+
+
+def test_replayed_bag_gives_the_offline_estimates(graph, tmp_path):
+    executor, fusion, peer = graph("-p", "reorder_window:=0.0")
+    poses = collect(peer, "fused_pose", PoseWithCovarianceStamped)
+    odometry = collect(peer, "odometry", Odometry)
+    wsn = collect(peer, "wsn_pose", PoseWithCovarianceStamped)
+    publishers = {t: peer.create_publisher(cls, t, qos) for t, (cls, qos) in TYPES.items()}
+    spin_for(executor, 0.5)
+    for message in bagio.read_messages(BAG, topics=TYPES):
+        raw = bytes(bagio.TYPESTORE.serialize_cdr(message.msg, message.msgtype))
+        publishers[message.topic].publish(raw)
+        for _ in range(6):
+            executor.spin_once(timeout_sec=0.005)
+    spin_for(executor, 0.5)
+    offline = evaluate(BAG, PARAMS, tmp_path, "sequential")
+    rows = np.loadtxt(tmp_path / "estimates_fused.csv", delimiter=",", skiprows=1)
+    live = np.array([(p.header.stamp.sec + p.header.stamp.nanosec * 1e-9, p.pose.pose.position.x,
+                      p.pose.pose.position.y) for p in poses])
+    assert len(live) == len(rows)
+    assert np.allclose(live[:, 1:], rows[:, 1:3], atol=1e-5)
+    assert np.allclose(live[:, 0], rows[:, 0], atol=1e-6)
+    assert len(odometry) == len(poses) and len(wsn) == offline["wsn"]["updates"]
+    cov = np.array(poses[-1].pose.covariance).reshape(6, 6)
+    assert cov[0, 0] == pytest.approx(rows[-1][5], rel=1e-4)
+    assert cov[5, 5] > 1e3  # orientation unknown
+    assert odometry[-1].twist.twist.linear.y > 0.5  # walking away from the camera, along +y
+
+
+def test_anchors_latched_and_diagnostics_published(graph):
+    executor, fusion, peer = graph("-p", "diagnostics_period:=0.2")
+    spin_for(executor, 0.3)
+    latched = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+    anchors = collect(peer, "anchors", MarkerArray, latched)
+    diagnostics = collect(peer, "diagnostics", DiagnosticArray, 10)
+    spin_for(executor, 1.0)
+    assert anchors and {m.text for m in anchors[0].markers if m.text} == {
+        f"anchor_{i}" for i in range(1, 6)}
+    status = diagnostics[-1].status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.hardware_id == "tag_1" and values["initialised"] == "False"
+    assert status.message == "no ranges: predict only"
+
+
+def test_bad_ranges_are_rejected_with_reasons_and_tracking_continues(graph):
+    executor, fusion, peer = graph("-p", "reorder_window:=0.0", "-p", "start_ranges:=5")
+    publisher = peer.create_publisher(Range, "tags/tag_1/ranges", qos_profile_sensor_data)
+    poses = collect(peer, "fused_pose", PoseWithCovarianceStamped)
+    spin_for(executor, 0.5)
+    anchors = fusion.config.anchors
+    tag = np.array([1.2, 6.0, 1.0])
+
+    def send(stamp, frame, distance):
+        msg = Range(range=float(distance), variance=0.04)
+        msg.header.frame_id = frame
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), int((stamp % 1) * 1e9)
+        publisher.publish(msg)
+        spin_for(executor, 0.02)
+
+    for k in range(30):
+        name = sorted(anchors)[k % 5]
+        send(1000.0 + 0.05 * k, name, np.linalg.norm(tag - np.array(anchors[name])))
+    send(1002.0, "anchor_9", 3.0)
+    send(1002.1, "anchor_1", float("nan"))
+    send(1001.5, "anchor_1", 3.0)
+    counts = fusion.fusion.fused["tag_1"].counts
+    assert counts["rejected_ranges.unknown_anchor"] == 1
+    assert counts["rejected_ranges.invalid"] == 1
+    assert fusion.fusion.counts["dropped_late"] == 1
+    last = poses[-1].pose.pose.position
+    assert abs(last.x - 1.2) < 0.3 and abs(last.y - 6.0) < 0.3
+
+
+def test_bad_parameter_stops_with_one_line(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(PARAMS.read_text().replace("tag_height: 1.0", "tag_height: .nan"))
+    done = subprocess.run([sys.executable, "-m", "wsn_fusion_ros.fusion_node", "--ros-args",
+                           "--params-file", str(bad)], capture_output=True, text=True, timeout=30)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "fusion_node: error: tag_height: must be a finite number (got nan)"]
