@@ -107,6 +107,19 @@ def camera_model(config: FusionConfig, camera_info: tuple[list[float], list[floa
     return model.with_intrinsics(*camera_info) if camera_info else model
 
 
+def estimates_from_poses(poses: Sequence[Any]) -> list[Estimate]:
+    """PoseWithCovarianceStamped messages (e.g. a recorded fused_pose) as position-only estimates."""
+    estimates = []
+    for msg in poses:
+        cov = np.asarray(msg.pose.covariance, dtype=float).reshape(6, 6)
+        P = np.eye(4)
+        P[np.ix_([0, 2], [0, 2])] = cov[:2, :2]
+        p = msg.pose.pose.position
+        estimates.append(Estimate(bagio.stamp_seconds(msg.header), np.array([p.x, 0.0, p.y, 0.0]),
+                                  P, False))
+    return estimates
+
+
 def check_anchors(config: FusionConfig, data: BagData) -> None:
     """EvaluationError when the bag ranges to anchors the parameters do not know."""
     seen = {m.anchor_id for ranges in data.ranges.values() for m in ranges}

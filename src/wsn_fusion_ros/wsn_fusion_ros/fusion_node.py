@@ -154,16 +154,18 @@ class FusionNode(Node):
         self.published[which] += 1
 
     def _watch_ranges(self) -> None:
-        """Predict-only output for tags whose ranges stopped (sensor_timeout)."""
-        now_wall, now = time.monotonic(), self.get_clock().now().nanoseconds * 1e-9
+        """Predict-only output for tags whose ranges stopped (sensor_timeout).
+
+        The prediction runs in the measurements' time base (last stamp plus the wall time since
+        that range arrived), so it is right whether stamps are wall, sim or device time.
+        """
+        now = time.monotonic()
         for tag_id, tracker in self.fusion.fused.items():
             last = self.last_range.get(tag_id)
-            if last is None or now_wall - last < self.settings["sensor_timeout"]:
+            if last is None or now - last < self.settings["sensor_timeout"] or not tracker.initialised:
                 continue
-            estimate = tracker.predicted(max(now, tracker.stamp or now))
-            if estimate is not None:
-                self.counts[f"predict_only.{tag_id}"] += 1
-                self._publish_estimate(tag_id, "fused", estimate)
+            self.counts[f"predict_only.{tag_id}"] += 1
+            self._publish_estimate(tag_id, "fused", tracker.predicted(tracker.stamp + now - last))
 
     def _publish_diagnostics(self) -> None:
         array_msg = DiagnosticArray()

@@ -1,0 +1,112 @@
+"""The live node graph of `make demo`, each node a separate process on a private, localhost-only
+DDS domain: bag_play -> fusion_node -> bag_record, scored against the bag's ground truth; and
+transceiver_emulator -> pty -> ranging_driver -> fusion_node."""
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+from typing import Iterator
+
+from . import bagio
+from .evaluation import estimates_from_poses, metrics
+
+BIN = Path(sys.executable).parent
+DISCOVERY_SECONDS = 3.0  # new publishers and subscribers find each other within this, busy host
+
+
+def private_ros_env() -> dict[str, str]:
+    """Environment for a private graph: own domain id, discovery on this host only."""
+    return {**os.environ, "ROS_DOMAIN_ID": str(random.randint(150, 230)),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+
+@contextmanager
+def process(args: list[str], env: dict[str, str], log: Path) -> Iterator[subprocess.Popen]:
+    """A node process logging to `log`; stopped with SIGINT (Ctrl-C) on exit of the block."""
+    with log.open("w") as handle:
+        proc = subprocess.Popen(args, env=env, stdout=handle, stderr=subprocess.STDOUT, text=True)
+        try:
+            yield proc
+        finally:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def exe(name: str) -> str:
+    """Path of one of the project's console scripts next to this Python."""
+    return str(BIN / name)
+
+
+def play_through_fusion(bag: Path, params: Path, out: Path, rate: float) -> dict:
+    """bag_play -> fusion_node -> bag_record; returns message counts and live metrics."""
+    env, recorded = private_ros_env(), out / "recorded"
+    topics = ["/fused_pose", "/wsn_pose", "/odometry", "/ground_truth/pose"]
+    with ExitStack() as stack:
+        stack.enter_context(process([exe("fusion_node"), "--ros-args", "--params-file", str(params)],
+                                    env, out / "fusion_node.log"))
+        stack.enter_context(process([exe("bag_record"), "-o", str(recorded), *topics], env,
+                                    out / "bag_record.log"))
+        time.sleep(DISCOVERY_SECONDS)
+        player = subprocess.run([exe("bag_play"), str(bag), "--rate", str(rate), "--delay",
+                                 str(DISCOVERY_SECONDS)], env=env,
+                                capture_output=True, text=True, timeout=300)
+        if player.returncode != 0:
+            raise RuntimeError(f"bag_play failed: {player.stderr.strip()}")
+        time.sleep(1.0)
+    return score_recording(recorded)
+
+
+def score_recording(recorded: Path) -> dict:
+    """Counts and metrics of a recorded fused_pose / wsn_pose against ground_truth/pose."""
+    by_topic: dict[str, list] = {}
+    for message in bagio.read_messages(recorded):
+        by_topic.setdefault(message.topic, []).append(message.msg)
+    truth = [(bagio.stamp_seconds(m.header), m.pose.position.x, m.pose.position.y)
+             for m in by_topic.get("/ground_truth/pose", [])]
+    result = {"counts": {topic: len(msgs) for topic, msgs in sorted(by_topic.items())}}
+    for name in ("fused", "wsn"):
+        result[name] = metrics(estimates_from_poses(by_topic.get(f"/{name}_pose", [])), truth)
+    return result
+
+
+def emulator_through_driver(bag: Path, params: Path, out: Path, range_sigma: float) -> dict:
+    """transceiver_emulator (rtb on a pty) -> ranging_driver -> fusion_node; message counts.
+
+    The emulator writes the bag's ranges with a nominal DQF, so the driver ignores the quality
+    figure and publishes the simulation's range sigma (m) as variance.
+    """
+    env, recorded, link = private_ros_env(), out / "recorded", out / "tty_rtb"
+    with ExitStack() as stack:
+        stack.enter_context(process([exe("fusion_node"), "--ros-args", "--params-file", str(params)],
+                                    env, out / "fusion_node.log"))
+        stack.enter_context(process([exe("bag_record"), "-o", str(recorded), "/fused_pose",
+                                     "/tags/tag_1/ranges"], env, out / "bag_record.log"))
+        emulator = stack.enter_context(process(
+            [exe("transceiver_emulator"), "--dialect", "rtb", "--bag", str(bag), "--link",
+             str(link), "--garble", "0.05", "--seed", "1"], env, out / "emulator.log"))
+        _wait_for(link)
+        stack.enter_context(process([exe("ranging_driver"), "--ros-args", "-p", f"port:={link}",
+                                     "-p", "dialect:=rtb", "-p", "use_quality:=false", "-p",
+                                     f"range_sigma:={range_sigma}"],
+                                    env, out / "ranging_driver.log"))
+        emulator.wait(timeout=120)
+        time.sleep(1.0)
+    return score_recording(recorded)
+
+
+def _wait_for(path: Path, timeout: float = 10.0) -> None:
+    end = time.monotonic() + timeout
+    while not path.exists():
+        if time.monotonic() > end:
+            raise RuntimeError(f"{path} did not appear")
+        time.sleep(0.05)
