@@ -141,3 +141,35 @@ def test_bad_parameter_stops_with_one_line(tmp_path):
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
         "fusion_node: error: tag_height: must be a finite number (got nan)"]
+
+
+def test_debug_image_shows_the_projected_tag(graph):
+    from sensor_msgs.msg import Image
+
+    executor, fusion, peer = graph("-p", "reorder_window:=0.0", "-p", "start_ranges:=5",
+                                   "-p", "publish_debug_image:=true")
+    ranges = peer.create_publisher(Range, "tags/tag_1/ranges", qos_profile_sensor_data)
+    images = peer.create_publisher(Image, "camera/image_raw", qos_profile_sensor_data)
+    debug = collect(peer, "camera/debug_image", Image, qos_profile_sensor_data)
+    spin_for(executor, 0.5)
+    tag = np.array([1.2, 8.0, 1.0])
+    for k in range(20):
+        name = sorted(fusion.config.anchors)[k % 5]
+        msg = Range(range=float(np.linalg.norm(tag - np.array(fusion.config.anchors[name]))),
+                    variance=0.01)
+        msg.header.frame_id = name
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 500, k * 10_000_000
+        ranges.publish(msg)
+        spin_for(executor, 0.02)
+    frame = Image(height=480, width=640, encoding="bgr8", step=640 * 3, data=bytes(640 * 480 * 3))
+    frame.header.stamp.sec, frame.header.stamp.nanosec = 500, 300_000_000
+    images.publish(frame)
+    broken = Image(height=480, width=640, encoding="bgr8", step=640 * 3, data=bytes(10))
+    images.publish(broken)
+    spin_for(executor, 0.5)
+    assert len(debug) == 1
+    pixels = np.frombuffer(bytes(debug[0].data), np.uint8).reshape(480, 640, 3)
+    u, v = fusion.camera.distort(fusion.camera.project(np.array([1.2, 8.0, 1.0]))[0])
+    patch = pixels[int(v) - 3:int(v) + 4, int(u) - 3:int(u) + 4]
+    assert patch[..., 2].max() == 255 and patch[..., 0].max() == 0  # red dot at the tag
+    assert fusion.counts["rejected_images.size_mismatch"] == 1

@@ -19,16 +19,18 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
-from sensor_msgs.msg import CameraInfo, PointCloud2, Range
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2, Range
 from visualization_msgs.msg import MarkerArray
 
 from people_detector.detections import DetectionsFormatError, decode
+from people_detector.imaging import ImageRejected, bgr_to_image_fields, draw_boxes, image_to_bgr
 
 from . import messages
 from .bagio import stamp_seconds
 from .cli import params_file_problem
 from .evaluation import camera_model, range_from_msg, ranges_topic
 from .live import LiveFusion, Output
+from .overlay import draw_tag
 from .params import NODE_SCHEMA, SCHEMA, ParamError, ParamSpec, build_config, node_settings
 
 NAME = "fusion_node"
@@ -74,6 +76,7 @@ class FusionNode(Node):
         self.counts: Counter[str] = Counter()
         self.last_range: dict[str, float] = {}
         self.last_detection: float | None = None
+        self.last_boxes: list = []
         self.published: Counter[str] = Counter()
         self._make_publishers()
         self._make_subscriptions()
@@ -96,6 +99,7 @@ class FusionNode(Node):
             self.wsn_pub[tag] = self.create_publisher(PoseWithCovarianceStamped,
                                                       prefix + "wsn_pose", RELIABLE)
         self.anchors_pub = self.create_publisher(MarkerArray, "anchors", LATCHED)
+        self.debug_pub = self.create_publisher(Image, "camera/debug_image", qos_profile_sensor_data)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
 
     def _make_subscriptions(self) -> None:
@@ -106,6 +110,9 @@ class FusionNode(Node):
             self.create_subscription(PointCloud2, "camera/detections", self._on_detections, RELIABLE)
             self.create_subscription(CameraInfo, "camera/camera_info", self._on_camera_info,
                                      qos_profile_sensor_data)
+            if self.settings["publish_debug_image"]:
+                self.create_subscription(Image, "camera/image_raw", self._on_image,
+                                         qos_profile_sensor_data)
 
     def _on_range_of(self, tag_id: str):
         def on_range(msg: Range) -> None:
@@ -122,7 +129,7 @@ class FusionNode(Node):
         except DetectionsFormatError:
             self.counts["rejected_detections.malformed"] += 1
             return
-        self.last_detection = time.monotonic()
+        self.last_detection, self.last_boxes = time.monotonic(), boxes
         self._publish(self.fusion.add_detections(stamp_seconds(msg.header), boxes, time.monotonic()))
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
@@ -134,6 +141,19 @@ class FusionNode(Node):
             self.camera = camera
             self.fusion.set_camera(camera)
             self.counts["camera_info_updates"] += 1
+
+    def _on_image(self, msg: Image) -> None:
+        """camera/debug_image: the latest boxes and each tag predicted to the image stamp."""
+        try:
+            frame = draw_boxes(image_to_bgr(msg), self.last_boxes)
+        except ImageRejected as rejected:
+            self.counts[f"rejected_images.{rejected.reason}"] += 1
+            return
+        for tag_id, tracker in self.fusion.fused.items():
+            estimate = tracker.predicted(stamp_seconds(msg.header))
+            if estimate is not None:
+                draw_tag(frame, self.camera, estimate.x, self.config.tag_height, tag_id)
+        self.debug_pub.publish(Image(header=msg.header, **bgr_to_image_fields(frame)))
 
     def _flush(self) -> None:
         self._publish(self.fusion.flush(time.monotonic()))
