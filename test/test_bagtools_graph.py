@@ -16,6 +16,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -143,6 +144,9 @@ def recorded(bag: Path, topic: str, start_ns: int | None = None) -> list[bytes]:
 
 
 def start(executable: str, *args: object) -> subprocess.Popen:
+    if executable == "bag_play":  # discovery on a loaded machine can take seconds
+        own = args.index("--ros-args") if "--ros-args" in args else len(args)
+        args = (*args[:own], "--wait-for-subscribers", "--delay", "0.3", *args[own:])
     return subprocess.Popen([str(BIN / executable), *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
@@ -172,7 +176,6 @@ def wait_for(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
 
 
 def clock_times(probe: Probe) -> list[int]:
-    from rclpy.serialization import deserialize_message
     stamps = [deserialize_message(d, Clock).clock for d in probe.on("/clock")]
     return [s.sec * S + s.nanosec for s in stamps]
 
@@ -197,7 +200,7 @@ def test_play_publishes_every_message_raw_in_order_paced_with_clock_and_qos(cont
         assert wait_for(publishers_seen)
         rc, err = finish(player)
         assert rc == 0, err
-        assert wait_for(lambda: len(probe.on(RANGES)) == 21, 2.0)
+        wait_for(lambda: len(probe.received) >= len(small_bag_messages()), 2.0)
         for topic in RECORDED_QOS:
             assert probe.on(topic) == recorded(bag, topic), topic
         arrivals = [t for topic, _, t in probe.received if topic == RANGES]
@@ -224,8 +227,10 @@ def test_play_sqlite3_bag_with_topics_and_start_offset(context, tmp_path):
         assert rc == 0, err
         expected = recorded(bag, RANGES, START + S)
         assert len(expected) == 11
-        assert wait_for(lambda: len(probe.on(RANGES)) == 11, 2.0)
-        assert probe.on(RANGES) == expected and probe.on(POSE) == []
+        wait_for(lambda: len(probe.on(RANGES)) == 11, 2.0)
+        stamps = [deserialize_message(d, Range).header.stamp.sec for d in probe.on(RANGES)]
+        assert probe.on(RANGES) == expected, (stamps, err)
+        assert probe.on(POSE) == []
     finally:
         probe.close()
 
@@ -282,20 +287,15 @@ def test_record_all_topics_with_types_qos_and_late_topics_then_ctrl_c(context, t
     assert topics[STATUS].offered_qos[0].reliability == QosReliability.RELIABLE
 
 
-def test_play_then_record_round_trip_is_byte_for_byte(context, tmp_path):
+def test_play_then_record_round_trip_is_byte_for_byte(tmp_path):
     out = tmp_path / "round_trip"
     original = bagio.bag_info(HALLWAY)
-    probe = Probe(context, {})
-    try:
-        recorder = start("bag_record", "-o", out, *original.topics)
-        assert wait_for(lambda: "bag_record" in probe.node.get_node_names())
-        rc, err = finish(start("bag_play", HALLWAY, "--rate", "5", "--delay", "1.5"))
-        assert rc == 0, err
-        time.sleep(0.5)
-        rc, err = interrupt(recorder)
-        assert rc == 0, err
-    finally:
-        probe.close()
+    recorder = start("bag_record", "-o", out, *original.topics)
+    rc, err = finish(start("bag_play", HALLWAY, "--rate", "5"))
+    assert rc == 0, err
+    time.sleep(0.5)
+    rc, err = interrupt(recorder)
+    assert rc == 0, err
     copy = bagio.bag_info(out)
     for topic, info in original.topics.items():
         assert recorded(out, topic) == recorded(HALLWAY, topic), topic

@@ -14,6 +14,7 @@ from typing import Sequence
 
 import rclpy
 from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -25,6 +26,8 @@ from .bag_graph import OneLineParser, message_class, own_args, to_profile
 from .bag_plan import Pacer, adapted_qos, playback_start_ns, select_topics
 
 PROG = "bag_play"
+ACK_TIMEOUT = 2.0  # s, for the last reliable messages at the end
+LINGER = 0.5  # s, for the last best-effort messages at the end
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclcpp ClockQoS
 
 
@@ -57,6 +60,16 @@ class Player:
             raise ValueError(f"{self._bag}: none of the selected topics has an installed type")
         return publishers
 
+    def wait_for_subscribers(self) -> bool:
+        """Wait until every played topic has a matched subscription; False on shutdown."""
+        self._node.get_logger().info("waiting for a subscriber on each of "
+                                     + ", ".join(self._publishers))
+        while rclpy.ok():
+            if all(p.get_subscription_count() > 0 for p in self._publishers.values()):
+                return True
+            time.sleep(0.05)
+        return False
+
     def play_once(self, wall_start: float) -> int:
         """Publish one pass from the start time, the first message due at wall_start.
 
@@ -70,6 +83,16 @@ class Player:
             self._publishers[message.topic].publish(message.data)
             published += 1
         return published
+
+    def finish(self) -> None:
+        """Let subscribers take the last messages before the publishers go.
+
+        Reliable ones acknowledge them; best-effort ones cannot, so the player lingers a moment
+        (with Fast DDS shared memory, unread samples vanish with the publishing process).
+        """
+        for publisher in self._publishers.values():
+            publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
+        time.sleep(LINGER)
 
     def _wait_until(self, pacer: Pacer, log_time_ns: int) -> bool:
         """Sleep until a message is due, publishing /clock meanwhile; False on shutdown."""
@@ -104,6 +127,9 @@ def build_parser() -> OneLineParser:
                         help="play only these topics (default: all)")
     parser.add_argument("--start-offset", type=float, default=0.0, metavar="S",
                         help="start S seconds into the bag (default 0)")
+    parser.add_argument("--wait-for-subscribers", action="store_true",
+                        help="before the first message, wait until every played topic has a "
+                        "subscriber (then --delay)")
     parser.add_argument("--delay", type=float, default=1.0, metavar="S",
                         help="wait S seconds (wall) before the first message so that subscribers "
                         "discover the publishers (default 1.0)")
@@ -126,9 +152,12 @@ def play(args: argparse.Namespace, argv: Sequence[str]) -> None:
     node = rclpy.create_node(PROG)
     try:
         player = Player(node, args.bag, topics, start_ns, args.rate, args.clock_rate)
+        if args.wait_for_subscribers and not player.wait_for_subscribers():
+            return
         wall_start = time.monotonic() + args.delay
         while player.play_once(wall_start) and args.loop and rclpy.ok():
             wall_start = time.monotonic()
+        player.finish()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

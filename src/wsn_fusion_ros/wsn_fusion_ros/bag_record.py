@@ -22,7 +22,7 @@ from .bag_plan import absolute_topic, adapted_qos, is_recorded_by_all
 from .bagio import BagWriter
 
 PROG = "bag_record"
-DISCOVERY_PERIOD = 0.5  # s
+DISCOVERY_PERIOD = 0.2  # s
 SUBSCRIPTION_DEPTH = 100  # queue of the recorder's subscriptions, whatever the publishers keep
 
 
