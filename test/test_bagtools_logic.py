@@ -29,6 +29,10 @@ def test_select_topics_all_requested_relative_and_unknown():
     assert absolute_topic("tags/tag_1/ranges") == "/tags/tag_1/ranges"
     with pytest.raises(ValueError, match="not in the bag: /c"):
         select_topics(recorded, ["/c", "/b"])
+    assert select_topics(["/clock", "/b"], None) == ["/b"]  # the player publishes its own
+    for bag_topics, requested in ((["/clock"], None), (["/clock", "/b"], ["/clock"]), ([], None)):
+        with pytest.raises(ValueError, match="nothing to play"):
+            select_topics(bag_topics, requested)
 
 
 def test_playback_start_offset_within_the_bag():

@@ -8,6 +8,7 @@ from rosbags.interfaces import Qos, QosDurability, QosReliability
 
 from .bagio import RELIABLE, BagInfo, qos
 
+CLOCK_TOPIC = "/clock"
 DEFAULT_DEPTH = 10
 HOUSEKEEPING_TOPICS = frozenset({"/rosout", "/parameter_events"})
 
@@ -37,17 +38,19 @@ def absolute_topic(name: str) -> str:
 def select_topics(recorded: Iterable[str], requested: Sequence[str] | None) -> list[str]:
     """The recorded topics to play: all when requested is None, else the requested ones.
 
-    A requested topic that the bag does not have is an error naming it.
+    A requested topic that the bag does not have is an error naming it. A recorded /clock is
+    never played: the player publishes its own from the log times.
     """
     recorded = sorted(recorded)
-    if requested is None:
-        return recorded
-    wanted = [absolute_topic(t) for t in requested]
+    wanted = recorded if requested is None else sorted({absolute_topic(t) for t in requested})
     missing = [t for t in wanted if t not in recorded]
     if missing:
         raise ValueError(f"--topics: not in the bag: {', '.join(missing)} "
                          f"(it has {', '.join(recorded) or 'no topics'})")
-    return sorted(set(wanted))
+    played = [t for t in wanted if t != CLOCK_TOPIC]
+    if not played:
+        raise ValueError(f"nothing to play (a recorded {CLOCK_TOPIC} is replaced by the player's)")
+    return played
 
 
 def playback_start_ns(info: BagInfo, offset_s: float) -> int:

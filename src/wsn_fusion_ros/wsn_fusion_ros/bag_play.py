@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 
 from . import bagio, cli
 from .bag_graph import OneLineParser, message_class, own_args, to_profile
-from .bag_plan import Pacer, adapted_qos, playback_start_ns, select_topics
+from .bag_plan import CLOCK_TOPIC, Pacer, adapted_qos, playback_start_ns, select_topics
 
 PROG = "bag_play"
 ACK_TIMEOUT = 2.0  # s, for the last reliable messages at the end
@@ -42,7 +42,7 @@ class Player:
         self._rate = rate
         self._clock_period = 1.0 / clock_hz
         self._next_clock = 0.0
-        self._clock = node.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self._clock = node.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self._publishers = self._create_publishers(topics)
 
     def _create_publishers(self, topics: Sequence[bagio.TopicInfo]) -> dict[str, Publisher]:
@@ -157,9 +157,13 @@ def play(args: argparse.Namespace, argv: Sequence[str]) -> None:
         wall_start = time.monotonic() + args.delay
         while player.play_once(wall_start) and args.loop and rclpy.ok():
             wall_start = time.monotonic()
-        player.finish()
+        if rclpy.ok():  # played through, not stopped by a signal
+            player.finish()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:  # rcl refuses a publish racing a signal's shutdown: that is the stop
+        if rclpy.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
