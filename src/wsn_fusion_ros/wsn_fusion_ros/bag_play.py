@@ -88,7 +88,7 @@ class Player:
         """Let subscribers take the last messages before the publishers go.
 
         Reliable ones acknowledge them; best-effort ones cannot, so the player lingers a moment
-        (with Fast DDS shared memory, unread samples vanish with the publishing process).
+        (exiting at once lost the last best-effort message now and then in the tests).
         """
         for publisher in self._publishers.values():
             publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
