@@ -30,8 +30,7 @@ bench: setup
 clean:
 	rm -rf $(VENV) out build install log
 
-# Re-create the bundled simulated bags (seeded: the same bytes of data every time).
+# Re-create the bundled simulated bags (seeded: the same data every time).
+SCENARIOS := hallway_away hallway_towards hallway_tilted hallway_two_people car
 bags: setup
-	rm -rf bags/hallway_away bags/hallway_towards
-	$(VENV)/bin/simulate --scenario hallway_away --seed 1 --output bags/hallway_away --params-out bags/hallway_away.yaml
-	$(VENV)/bin/simulate --scenario hallway_towards --seed 1 --output bags/hallway_towards --params-out bags/hallway_towards.yaml
+	for s in $(SCENARIOS); do rm -rf bags/$$s && $(VENV)/bin/simulate --scenario $$s --seed 1 --output bags/$$s --params-out bags/$$s.yaml || exit 1; done

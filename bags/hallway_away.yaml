@@ -17,3 +17,4 @@ fusion_node:
       intrinsics: [500.0, 500.0, 320.0, 240.0]
       distortion: [-0.05, 0.01, 0.0, 0.0, 0.0]
       sigma_obj: 0.2
+      measurement: paper

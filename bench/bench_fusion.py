@@ -5,7 +5,6 @@ several repeats, so a busy machine slows both sides alike.
 """
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 import tempfile
@@ -17,10 +16,9 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from wsn_fusion_ros import ekf
-from wsn_fusion_ros.evaluation import camera_model, load_bag, run_tracker
+from wsn_fusion_ros.evaluation import camera_model, load_bag, run_fusion
 from wsn_fusion_ros.params import build_config, load_params_file
 from wsn_fusion_ros.ranges import predicted_range, range_jacobian
-from wsn_fusion_ros.tracker import TagTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 ANCHOR = (0.0, 2.0, 2.2)
@@ -68,8 +66,7 @@ def core_seconds(bag: Path, params: Path, mode: str) -> tuple[float, float, floa
         ranges = data.ranges[config.tag_ids[0]]
         read_s = min(read_s, time.perf_counter() - start)
         start = time.perf_counter()
-        run_tracker(TagTracker(config, camera_model(config, data.camera_info)), ranges, data.frames)
-        run_tracker(TagTracker(dataclasses.replace(config, camera=None), None), ranges, data.frames)
+        run_fusion(config, camera_model(config, data.camera_info), data)
         filters_s = min(filters_s, time.perf_counter() - start)
     duration = max(m.stamp for m in ranges) - min(m.stamp for m in ranges)
     return read_s, filters_s, duration, len(ranges) + len(data.frames)

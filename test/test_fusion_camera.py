@@ -69,7 +69,8 @@ def _config(measurement):
     return CameraConfig(frame_id="cam", position=(0, 0, 0), orientation=(0, 0, 0, 1),
                         intrinsics=(500, 510, 320, 240), distortion=(0,) * 5, min_score=0.3,
                         person_height=1.75, height_ratio_max=2.0, measurement=measurement,
-                        sigma_obj=0.2, sigma_pixels=8.0, sigma_tag_offset=0.15)
+                        sigma_obj=0.2, sigma_pixels=8.0, sigma_tag_offset=0.15,
+                        box_centre_height=1.0)
 
 
 def _box_at(camera, point, score=0.9):
@@ -83,9 +84,9 @@ def test_paper_measurement_back_projects_box_to_tag_x():
     x_pred = np.array([1.0, 0.0, 8.0, 0.0])
     box = _box_at(camera, [1.6, 8.0, 1.0])
     observation = observe_box(box, x_pred, camera, _config("paper"), tag_height=1.0)
-    assert observation.z == pytest.approx(1.6)
-    assert np.array_equal(observation.H, [1, 0, 0, 0])
-    assert observation.R == pytest.approx(0.04)
+    assert observation.innovation == pytest.approx([0.6])  # x_obj = 1.6, predicted 1.0
+    assert np.array_equal(observation.H, [[1, 0, 0, 0]])
+    assert observation.R[0, 0] == pytest.approx(0.04)
 
 
 def test_image_plane_variance_grows_with_depth():
@@ -94,8 +95,21 @@ def test_image_plane_variance_grows_with_depth():
                        _config("image_plane"), 1.0)
     far = observe_box(_box_at(camera, [1.0, 12.0, 1.0]), np.array([1.0, 0, 12.0, 0]), camera,
                       _config("image_plane"), 1.0)
-    assert far.R > 2 * near.R
-    assert near.innovation(np.array([1.0, 0, 3.0, 0])) == pytest.approx(0.0, abs=1e-6)
+    assert far.R[0, 0] > 2 * near.R[0, 0]
+    assert near.innovation == pytest.approx([0.0], abs=1e-6)
+
+
+def test_pixel_measurement_is_the_box_centre_against_the_projected_body():
+    camera = tilted()
+    truth = np.array([1.4, 0.0, 7.0, 0.0])
+    box = _box_at(camera, [1.4, 7.0, 1.0])
+    predicted = np.array([1.1, 0.0, 7.5, 0.0])
+    observation = observe_box(box, predicted, camera, _config("pixel"), 1.0)
+    assert observation.dof == 2
+    # linearised: innovation ~ H (truth - predicted), v included (depth seen by a tilted camera)
+    assert np.allclose(observation.innovation, observation.H @ (truth - predicted), rtol=0.1)
+    assert abs(observation.innovation[1]) > 5.0
+    assert np.all(np.linalg.eigvalsh(observation.R) >= 64.0 - 1e-9)
 
 
 def test_implausible_boxes_are_refused_with_reason():

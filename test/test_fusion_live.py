@@ -5,13 +5,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wsn_fusion_ros.evaluation import camera_model, load_bag, run_tracker
+from wsn_fusion_ros.evaluation import camera_model, load_bag
 from wsn_fusion_ros.live import LiveFusion
 from wsn_fusion_ros.params import build_config, load_params_file
 from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"
+
+
+def run_tracker(tracker, ranges, frames):
+    """Reference: one tracker fed in stamp order (ranges first on equal stamps)."""
+    events = sorted([(m.stamp, 0, m) for m in ranges] + [(s, 1, b) for s, b in frames],
+                    key=lambda e: (e[0], e[1]))
+    estimates = [tracker.add_range(p) if kind == 0 else tracker.add_detections(stamp, p)
+                 for stamp, kind, p in events]
+    return [e for e in estimates if e is not None]
 
 
 @pytest.fixture(scope="module")

@@ -52,5 +52,5 @@ def test_other_vehicle_software_receives_fused_pose_and_odometry(received):
 def test_live_graph_matches_evaluate_on_the_same_bag(received, tmp_path):
     data, _ = received
     offline = evaluate(BAG, PARAMS, tmp_path, "sequential")["fused"]["rmse_2d"]
-    live = rmse_2d(data["fused_pose"], load_bag(BAG, ["tag_1"]).truth)
+    live = rmse_2d(data["fused_pose"], load_bag(BAG, ["tag_1"]).truth["tag_1"])
     assert abs(live - offline) <= 0.01 * offline

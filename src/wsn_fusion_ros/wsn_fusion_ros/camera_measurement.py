@@ -1,9 +1,14 @@
-"""The camera measurement of the fusion (Fig. 3, lines 6-9): a person box as a linear observation.
+"""The camera measurement of the fusion (Fig. 3, lines 6-9): a person box as an observation.
 
-Project the predicted tag position to get lambda (Eq. 14), back-project the box centre with that
-lambda (Eq. 18-19) and observe the back-projected point. `paper`: its world x with H = [1 0 0 0]
-and the fixed sigma_obj of Eq. 22. `image_plane`: its component along the image's horizontal axis
-(any camera pose), with a variance that grows with depth, (sigma_px * lambda / f)^2.
+`paper`: project the predicted tag position to get lambda (Eq. 14), back-project the box centre
+with that lambda (Eq. 18-19) and observe the back-projected point's world x with H = [1 0 0 0]
+and the fixed sigma_obj of Eq. 22 (a camera looking along world y, as in the paper).
+`image_plane`: the same back-projected point's component along the image's horizontal axis (any
+camera pose); its variance grows with depth, (sigma_px * lambda / f)^2 plus the tag's offset from
+the body.
+`pixel`: the undistorted box centre (u, v) itself, against the projection of the predicted body
+centre, with the projection's Jacobian: for a tilted camera v carries depth, which tells apart
+people lined up along the camera's axis.
 """
 from __future__ import annotations
 
@@ -18,20 +23,22 @@ from .motion import STATE_DIM
 from .params import CameraConfig
 from .ranges import tag_point
 
+POSITION_COLUMNS = [0, 2]
+
 
 @dataclass(frozen=True)
 class CameraObservation:
-    """A linear scalar observation z = H x + v, v ~ N(0, R), built from one box."""
+    """Innovation y (at the predicted state), Jacobian H (m x 4) and noise R (m x m) of one box."""
 
-    z: float
+    innovation: np.ndarray
     H: np.ndarray
-    R: float
-    pixel: np.ndarray
-    predicted_pixel: np.ndarray
+    R: np.ndarray
+    box: Box
 
-    def innovation(self, x: np.ndarray) -> float:
-        """z - H x."""
-        return self.z - float(self.H @ x)
+    @property
+    def dof(self) -> int:
+        """Number of measured components (1, or 2 for a pixel)."""
+        return len(self.innovation)
 
 
 def observe_box(
@@ -40,24 +47,38 @@ def observe_box(
     """Observation of `box` given the predicted state, or the reason it cannot be one."""
     if box.score < config.min_score:
         return "low_score"
-    predicted_pixel, lam = camera.project(tag_point(x_pred, tag_height))
+    _, lam = camera.project(tag_point(x_pred, tag_height))
     if lam <= 0.0:
         return "behind_camera"
     if not _plausible_height(box.height, camera.focal_length * config.person_height / lam,
                              config.height_ratio_max):
         return "implausible_size"
     pixel = camera.undistort((box.u, box.v))
+    if config.measurement == "pixel":
+        return _pixel_observation(box, pixel, x_pred, camera, config)
     point = camera.back_project(pixel, lam)
+    H = np.zeros((1, STATE_DIM))
     if config.measurement == "paper":
-        H = np.zeros(STATE_DIM)
-        H[0] = 1.0
-        return CameraObservation(float(point[0]), H, config.sigma_obj**2, pixel, predicted_pixel)
+        H[0, 0] = 1.0
+        return CameraObservation(np.array([point[0] - x_pred[0]]), H,
+                                 np.array([[config.sigma_obj**2]]), box)
     direction = camera.image_plane_direction()
-    H = np.zeros(STATE_DIM)
-    H[0], H[2] = direction
+    H[0, POSITION_COLUMNS] = direction
     sigma_metric = config.sigma_pixels * lam / camera.focal_length
-    R = sigma_metric**2 + config.sigma_tag_offset**2
-    return CameraObservation(float(direction @ point[:2]), H, R, pixel, predicted_pixel)
+    R = np.array([[sigma_metric**2 + config.sigma_tag_offset**2]])
+    return CameraObservation(np.array([direction @ (point[:2] - x_pred[POSITION_COLUMNS])]), H, R,
+                             box)
+
+
+def _pixel_observation(box: Box, pixel: np.ndarray, x_pred: np.ndarray, camera: CameraModel,
+                       config: CameraConfig) -> CameraObservation:
+    body = np.array([x_pred[0], x_pred[2], config.box_centre_height])
+    predicted, _ = camera.project(body)
+    J = camera.projection_jacobian(body)[:, :2]
+    H = np.zeros((2, STATE_DIM))
+    H[:, POSITION_COLUMNS] = J
+    R = np.eye(2) * config.sigma_pixels**2 + J @ J.T * config.sigma_tag_offset**2
+    return CameraObservation(pixel - predicted, H, R, box)
 
 
 def _plausible_height(height: float, expected: float, ratio_max: float) -> bool:

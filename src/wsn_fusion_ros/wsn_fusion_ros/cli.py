@@ -21,14 +21,21 @@ def run(prog: str, body: Callable[[], int | None]) -> int:
     except KeyboardInterrupt:
         return 130
     except EXPECTED_ERRORS as error:
-        print(f"{prog}: error: {str(error).splitlines()[0] if str(error) else error!r}",
-              file=sys.stderr)
+        print(f"{prog}: error: {(str(error).splitlines() or [repr(error)])[0]}", file=sys.stderr)
         return 2
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors are one line (`prog: error: ...`, exit 2), no usage dump."""
+
+    def error(self, message: str) -> None:  # argparse's hook; it must not return
+        print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def parser(prog: str, description: str) -> argparse.ArgumentParser:
-    """An ArgumentParser whose usage errors also exit 2 with one line."""
-    return argparse.ArgumentParser(prog=prog, description=description)
+    """An ArgumentParser whose usage errors exit 2 with one line."""
+    return OneLineParser(prog=prog, description=description)
 
 
 def strip_ros_args(argv: Sequence[str]) -> list[str]:

@@ -2,6 +2,7 @@
 from functools import lru_cache
 
 import numpy as np
+from scipy.stats import chi2
 
 
 def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -32,6 +33,14 @@ def update(
 def passes_gate(distance_squared: float, threshold: float) -> bool:
     """Chi-square gate on a squared Mahalanobis distance; a threshold <= 0 disables gating."""
     return threshold <= 0.0 or distance_squared <= threshold
+
+
+def gate_for_dof(threshold_1dof: float, dof: int) -> float:
+    """The chi-square threshold with `dof` degrees of freedom and the tail probability that
+    `threshold_1dof` has with one (0 stays 0: gating off)."""
+    if threshold_1dof <= 0.0 or dof == 1:
+        return threshold_1dof
+    return float(chi2.ppf(chi2.cdf(threshold_1dof, 1), dof))
 
 
 def scalar_distance_squared(P: np.ndarray, h: np.ndarray, r: float, innovation: float) -> float:

@@ -1,63 +1,94 @@
 """`evaluate`: run the fusion core over a bag, fused and WSN-only; write CSVs, metrics and plots."""
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
+from collections import Counter
 from pathlib import Path
+
+import numpy as np
 
 from . import cli
 from .evaluation import (BagData, EvaluationError, camera_model, check_anchors, load_bag, metrics,
-                         run_tracker, write_estimates)
+                         run_fusion, wrong_assignment_fraction, write_estimates)
 from .params import MODES, build_config, load_params_file
 from .plots import sigma_plot, trajectory_plot
-from .tracker import TagTracker
 
 PROG = "evaluate"
+BODY_CENTRE_HEIGHT = 0.9  # m, where a person's box centre is, for scoring assignments
+METRIC_KEYS = ("rmse_x", "rmse_y", "rmse_2d", "sigma_x_mean", "sigma_y_mean", "nees_mean")
 
 
 def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = None) -> dict:
-    """Evaluate a bag; returns the metrics written to output_dir/metrics.json."""
+    """Evaluate a bag; returns the metrics written to output_dir/metrics.json.
+
+    One tag: the files go to output_dir. Several: per tag into output_dir/<tag_id>/, and the
+    top-level "fused"/"wsn" metrics are the means over the tags.
+    """
     flat = load_params_file(params_file)
     if mode:
         flat["mode"] = mode
     config = build_config(flat, require_camera=False)
-    tag_id = config.tag_ids[0]
     data = load_bag(bag, config.tag_ids)
-    if not data.ranges[tag_id]:
-        raise EvaluationError(f"{bag}: no sensor_msgs/Range messages on tags/{tag_id}/ranges")
+    _check(bag, config, flat, data)
+    camera = camera_model(config, data.camera_info)
+    series, counts = run_fusion(config, camera, data)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    per_tag = {}
+    for tag, tag_series in series.items():
+        folder = output_dir if len(series) == 1 else output_dir / tag
+        per_tag[tag] = _write_tag(folder, tag_series, data.truth[tag], f"{bag.name} {tag} "
+                                  f"({config.mode} mode)")
+    result = dict(per_tag[config.tag_ids[0]]) if len(series) == 1 else {
+        "fused": _mean(per_tag, "fused"), "wsn": _mean(per_tag, "wsn"), "tags": per_tag}
+    result["mode"] = config.mode
+    result["counts"] = _counts(sum(counts.values(), Counter()), data)
+    if camera is not None:
+        result["wrong_assignment_fraction"] = wrong_assignment_fraction(
+            series, data.truth, camera, BODY_CENTRE_HEIGHT)
+    (output_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+def _check(bag: Path, config, flat: dict, data: BagData) -> None:
+    if not any(data.ranges.values()):
+        raise EvaluationError(f"{bag}: no sensor_msgs/Range messages on "
+                              f"{', '.join(f'tags/{t}/ranges' for t in config.tag_ids)}")
     check_anchors(config, data)
     if data.frames and config.camera is None and "camera.enabled" not in flat:
         raise EvaluationError("camera.position: bag has camera/detections but the params file has "
                               "no camera settings (or set camera.enabled: false)")
-    fused = TagTracker(config, camera_model(config, data.camera_info))
-    wsn = TagTracker(dataclasses.replace(config, camera=None), None)
-    series = {"wsn": run_tracker(wsn, data.ranges[tag_id], data.frames),
-              "fused": run_tracker(fused, data.ranges[tag_id], data.frames)}
-    output_dir.mkdir(parents=True, exist_ok=True)
+
+
+def _write_tag(folder: Path, series: dict, truth: list, title: str) -> dict:
+    folder.mkdir(parents=True, exist_ok=True)
     for name, estimates in series.items():
-        write_estimates(output_dir / f"estimates_{name}.csv", estimates)
-    result = {name: metrics(estimates, data.truth) for name, estimates in series.items()}
-    result["mode"] = config.mode
-    result["counts"] = _counts(fused, data)
-    (output_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
-    title = f"{bag.name} ({config.mode} mode)"
-    trajectory_plot(output_dir / "trajectory.png", series, data.truth, title)
-    sigma_plot(output_dir / "sigma.png", series, title)
-    return result
+        write_estimates(folder / f"estimates_{name}.csv", estimates)
+    if series["fused"]:
+        trajectory_plot(folder / "trajectory.png", series, truth, title)
+        sigma_plot(folder / "sigma.png", series, title)
+    return {name: metrics(estimates, truth) for name, estimates in series.items()}
 
 
-def _counts(tracker: TagTracker, data: BagData) -> dict:
-    c = tracker.counts
-    by_reason = {k: v for k, v in sorted(c.items()) if k.startswith("rejected_")}
+def _mean(per_tag: dict, name: str) -> dict:
+    means = {}
+    for key in METRIC_KEYS:
+        values = [m[name][key] for m in per_tag.values() if m[name][key] is not None]
+        means[key] = float(np.mean(values)) if values else None
+    means["updates"] = sum(m[name]["updates"] for m in per_tag.values())
+    return means
+
+
+def _counts(c: Counter, data: BagData) -> dict:
+    rejected_ranges = sum(v for k, v in c.items() if k.startswith("rejected_ranges"))
     return {
-        "ranges": c["ranges"] + sum(v for k, v in c.items() if k.startswith("rejected_ranges")),
+        "ranges": c["ranges"] + rejected_ranges,
         "detections": len(data.frames) + data.malformed_detections,
         "camera_updates": c["camera_updates"],
-        "rejected_ranges": sum(v for k, v in c.items() if k.startswith("rejected_ranges")),
+        "rejected_ranges": rejected_ranges,
         "rejected_detections": sum(v for k, v in c.items() if k.startswith("rejected_detections"))
         + data.malformed_detections,
-        "by_reason": by_reason,
+        "by_reason": {k: v for k, v in sorted(c.items()) if k.startswith("rejected_")},
         "starts": c["starts"],
         "restarts": c["restarts"],
     }
@@ -67,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     parser = cli.parser(PROG, "Run the fusion EKF over a rosbag2 bag (fused and WSN-only) and write "
                         "estimates_fused.csv, estimates_wsn.csv, metrics.json, trajectory.png and "
-                        "sigma.png.")
+                        "sigma.png (per tag in <output-dir>/<tag_id>/ when several are tracked).")
     parser.add_argument("bag", type=Path, help="rosbag2 bag folder or file (MCAP or sqlite3)")
     parser.add_argument("--params-file", type=Path, required=True, help="fusion params YAML")
     parser.add_argument("--output-dir", type=Path, required=True, help="folder for the results")
@@ -80,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
             m = result[name]
             print(f"{name:5s} " + " ".join(f"{k}={_fmt(m[k])}" for k in
                                            ("rmse_x", "rmse_y", "rmse_2d", "sigma_x_mean", "nees_mean")))
+        if result.get("wrong_assignment_fraction") is not None:
+            print(f"wrong_assignment_fraction={result['wrong_assignment_fraction']:.3f}")
         print(f"wrote {args.output_dir}")
 
     return cli.run(PROG, body)

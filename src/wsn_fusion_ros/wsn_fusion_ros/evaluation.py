@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -19,6 +20,7 @@ from . import bagio
 from .camera import CameraModel
 from .motion import position, position_covariance
 from .params import FusionConfig
+from .live import LiveFusion
 from .tracker import Estimate, RangeMeasurement, TagTracker
 
 RANGE_TYPE = "sensor_msgs/msg/Range"
@@ -39,7 +41,7 @@ class BagData:
     ranges: dict[str, list[RangeMeasurement]] = field(default_factory=dict)
     frames: list[tuple[float, list[Box]]] = field(default_factory=list)
     camera_info: tuple[list[float], list[float]] | None = None
-    truth: list[tuple[float, float, float]] = field(default_factory=list)
+    truth: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
     malformed_detections: int = 0
 
 
@@ -53,21 +55,26 @@ def _relative(topic: str) -> str:
 
 
 def load_bag(path: str | Path, tag_ids: Sequence[str]) -> BagData:
-    """Ranges of the given tags, detections, first CameraInfo and ground truth of a bag."""
-    data = BagData(ranges={tag: [] for tag in tag_ids})
-    by_topic = {_relative(ranges_topic(tag)): tag for tag in tag_ids}
+    """Ranges and ground truth of the given tags, detections and first CameraInfo of a bag.
+
+    Ground truth is `ground_truth/pose` for a single tag, `tags/<tag_id>/ground_truth/pose` each.
+    """
+    data = BagData(ranges={tag: [] for tag in tag_ids}, truth={tag: [] for tag in tag_ids})
+    ranges_of = {_relative(ranges_topic(tag)): tag for tag in tag_ids}
+    truth_of = {f"tags/{tag}/{TRUTH_TOPIC}": tag for tag in tag_ids}
+    if len(tag_ids) == 1:
+        truth_of[TRUTH_TOPIC] = tag_ids[0]
     for message in bagio.read_messages(path):
         topic = _relative(message.topic)
-        tag = next((t for suffix, t in by_topic.items() if topic.endswith(suffix)), None)
-        if tag is not None and message.msgtype == RANGE_TYPE:
-            data.ranges[tag].append(range_from_msg(message.msg))
+        if topic in ranges_of and message.msgtype == RANGE_TYPE:
+            data.ranges[ranges_of[topic]].append(range_from_msg(message.msg))
         elif topic.endswith(DETECTIONS_TOPIC):
             _add_frame(data, message.msg)
         elif topic.endswith(CAMERA_INFO_TOPIC) and data.camera_info is None:
             data.camera_info = (list(message.msg.k), list(message.msg.d))
-        elif topic.endswith(TRUTH_TOPIC):
+        elif topic in truth_of:
             p = message.msg.pose.position
-            data.truth.append((bagio.stamp_seconds(message.msg.header), p.x, p.y))
+            data.truth[truth_of[topic]].append((bagio.stamp_seconds(message.msg.header), p.x, p.y))
     return data
 
 
@@ -84,17 +91,23 @@ def _add_frame(data: BagData, cloud: Any) -> None:
         data.malformed_detections += 1
 
 
-def run_tracker(tracker: TagTracker, ranges: Sequence[RangeMeasurement],
-                frames: Sequence[tuple[float, list[Box]]]) -> list[Estimate]:
-    """Feed ranges and frames to a tracker in stamp order (ranges first on equal stamps)."""
-    events = [(m.stamp, 0, m) for m in ranges] + [(s, 1, boxes) for s, boxes in frames]
+def run_fusion(config: FusionConfig, camera: CameraModel | None, data: BagData
+               ) -> tuple[dict[str, dict[str, list[Estimate]]], dict[str, Counter]]:
+    """The live loop (LiveFusion) over the bag in stamp order.
+
+    Returns {tag: {"fused": [...], "wsn": [...]}} and each tag's fused-filter counts.
+    """
+    fusion = LiveFusion(config, camera, reorder_window=0.0, time_jump=math.inf)
+    events = [(m.stamp, 0, tag, m) for tag, ranges in data.ranges.items() for m in ranges]
+    events += [(stamp, 1, "", boxes) for stamp, boxes in data.frames]
     events.sort(key=lambda e: (e[0], e[1]))
-    estimates = []
-    for stamp, kind, payload in events:
-        estimate = tracker.add_range(payload) if kind == 0 else tracker.add_detections(stamp, payload)
-        if estimate is not None:
-            estimates.append(estimate)
-    return estimates
+    series = {tag: {"wsn": [], "fused": []} for tag in config.tag_ids}
+    for stamp, kind, tag, payload in events:
+        outputs = (fusion.add_range(tag, payload, stamp) if kind == 0
+                   else fusion.add_detections(stamp, payload, stamp))
+        for output in outputs:
+            series[output.tag_id][output.filter].append(output.estimate)
+    return series, {tag: fusion.fused[tag].counts for tag in config.tag_ids}
 
 
 def camera_model(config: FusionConfig, camera_info: tuple[list[float], list[float]] | None
@@ -171,6 +184,31 @@ def metrics(estimates: Sequence[Estimate], truth: Sequence[tuple[float, float, f
     result.update(rmse_x=_rms(error[:, 0]), rmse_y=_rms(error[:, 1]),
                   rmse_2d=_rms(np.linalg.norm(error, axis=1)), nees_mean=float(nees.mean()))
     return result
+
+
+def wrong_assignment_fraction(series: dict[str, dict[str, list[Estimate]]],
+                              truth: dict[str, list[tuple[float, float, float]]],
+                              camera: CameraModel, body_height: float) -> float | None:
+    """Share of camera updates whose box is nearer (in pixels) another tag's true position than
+    the updated tag's own, or farther than a box width from every tag (clutter, untagged people).
+    """
+    used = [(tag, e) for tag, s in series.items() for e in s["fused"] if e.box is not None]
+    if not used or not all(truth.values()):
+        return None
+    wrong = 0
+    for tag, estimate in used:
+        distances = {}
+        for other, track in truth.items():
+            xy = truth_at(track, np.array([estimate.stamp]))[0]
+            if np.isnan(xy[0]):
+                continue
+            pixel, lam = camera.project(np.array([xy[0], xy[1], body_height]))
+            if lam > 0:
+                distances[other] = float(np.hypot(*(camera.distort(pixel) - (estimate.box.u,
+                                                                             estimate.box.v))))
+        nearest = min(distances, key=distances.get) if distances else None
+        wrong += nearest != tag or distances[nearest] > estimate.box.width
+    return wrong / len(used)
 
 
 def _rms(values: np.ndarray) -> float:

@@ -2,7 +2,8 @@
 
 Measurements arrive from the network out of stamp order now and then. They wait in a short
 window (seconds of arrival time) and are applied in stamp order, ranges before detections on equal
-stamps, exactly as `evaluate` applies a bag. One older than what was already applied is dropped
+stamps, exactly as `evaluate` applies a bag (evaluate runs this class too). With several tags in
+sequential mode the boxes of a frame are shared out by association.assign_detections. One older than what was already applied is dropped
 and counted; one older by more than `time_jump` seconds means time went back (a bag looped, a
 clock reset): every filter starts again, as robot_localization's reset_on_time_jump.
 """
@@ -17,6 +18,7 @@ from typing import Sequence
 
 from people_detector.detections import Box
 
+from .association import assign_detections
 from .camera import CameraModel
 from .params import FusionConfig
 from .tracker import Estimate, RangeMeasurement, TagTracker
@@ -97,11 +99,12 @@ class LiveFusion:
                 if estimate is not None:
                     outputs.append(Output(tag_id, name, estimate))
             return outputs
-        for tag_id, tracker in self.fused.items():
-            estimate = tracker.add_detections(stamp, payload)
-            if estimate is not None:
-                outputs.append(Output(tag_id, "fused", estimate))
-        return outputs
+        if len(self.fused) > 1 and self.config.mode == "sequential":
+            updates = assign_detections(self.fused, stamp, payload)
+        else:
+            updates = [(tag_id, tracker.add_detections(stamp, payload))
+                       for tag_id, tracker in self.fused.items()]
+        return [Output(tag_id, "fused", e) for tag_id, e in updates if e is not None]
 
 
 def _pop(queue: list) -> tuple[float, int, object]:

@@ -17,7 +17,7 @@ import yaml
 NODE_NAME = "fusion_node"
 ANCHOR_PREFIX = "anchors."
 MODES = ("paper", "sequential")
-CAMERA_MEASUREMENTS = ("paper", "image_plane")
+CAMERA_MEASUREMENTS = ("paper", "image_plane", "pixel")
 STARTS = ("multilateration", "fixed")
 
 
@@ -75,8 +75,9 @@ SCHEMA: tuple[ParamSpec, ...] = (
               _positive),
     ParamSpec("gate_range_chi2", float, 10.83, "chi-square gate of a range (1 dof; 0 disables; "
               "sequential mode)", _non_negative),
-    ParamSpec("gate_camera_chi2", float, 10.83, "chi-square gate of a camera measurement (1 dof; 0 "
-              "disables; sequential mode)", _non_negative),
+    ParamSpec("gate_camera_chi2", float, 10.83, "chi-square gate of a camera measurement (for 1 "
+              "dof; a pixel's 2 dof use the same probability; 0 disables; sequential mode)",
+              _non_negative),
     ParamSpec("reset_after_rejections", int, 30, "consecutive gated ranges that re-start the filter "
               "by multilateration (0 never)", _non_negative),
     ParamSpec("camera.enabled", bool, True, "fuse camera detections (false: ranges only)"),
@@ -97,14 +98,17 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "height at the predicted depth by more than this factor is ignored (0 disables)",
               _non_negative),
     ParamSpec("camera.measurement", str, "paper", "paper: back-projected x_obj with H = [1 0 0 0] "
-              "(Eq. 18-21); image_plane: component along the image plane, sigma grows with depth",
+              "(Eq. 18-21); image_plane: component along the image plane, sigma grows with depth; "
+              "pixel: the box centre (u, v) with the projection's Jacobian",
               _one_of(CAMERA_MEASUREMENTS)),
+    ParamSpec("camera.box_centre_height", float, 0.9, "pixel measurement: height of a person's box "
+              "centre above the floor, m", _positive),
     ParamSpec("camera.sigma_obj", float, 0.2, "paper measurement: standard deviation of x_obj, m",
               _positive),
-    ParamSpec("camera.sigma_pixels", float, 8.0, "image_plane measurement: box-centre standard "
-              "deviation, pixels (its metric share grows with depth)", _positive),
-    ParamSpec("camera.sigma_tag_offset", float, 0.15, "image_plane measurement: spread of the tag "
-              "around the box centre (hand vs body), m", _positive),
+    ParamSpec("camera.sigma_pixels", float, 8.0, "image_plane and pixel measurements: box-centre "
+              "standard deviation, pixels (its metric share grows with depth)", _positive),
+    ParamSpec("camera.sigma_tag_offset", float, 0.15, "image_plane and pixel measurements: spread "
+              "of the tag around the body centre (hand vs body), m", _positive),
 )
 NODE_SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "
@@ -140,6 +144,7 @@ class CameraConfig:
     sigma_obj: float
     sigma_pixels: float
     sigma_tag_offset: float
+    box_centre_height: float
 
     @property
     def K(self) -> list[float]:

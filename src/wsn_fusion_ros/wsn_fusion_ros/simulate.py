@@ -11,7 +11,6 @@ import yaml
 from people_detector import detections
 
 from . import bagio, cli
-from .camera import look_at_orientation
 from .params import NODE_NAME
 from .simulation import IMAGE_SIZE, SCENARIOS, Scenario, SimulatedRun, simulate
 
@@ -54,44 +53,51 @@ def _truth_msg(stamp: float, x: float, y: float, yaw: float, tag_height: float) 
                                                                                orientation=q))
 
 
-def write_bag(run: SimulatedRun, path: Path, tag_id: str = "tag_1") -> None:
+def truth_topic(tag_id: str, tag_ids: tuple[str, ...]) -> str:
+    """Ground-truth topic of a tag: `ground_truth/pose`, or under `tags/<tag_id>/` for several."""
+    return "ground_truth/pose" if len(tag_ids) == 1 else f"tags/{tag_id}/ground_truth/pose"
+
+
+def write_bag(run: SimulatedRun, path: Path) -> None:
     """Write a simulated run as an MCAP bag with the topics of DESIGN.md §4."""
-    ranges_topic, types = f"/tags/{tag_id}/ranges", detections.rosbags_types(bagio.TYPESTORE)
-    scenario = run.scenario
-    records = [(m.stamp, ranges_topic, _range_msg(m)) for m in run.ranges]
+    scenario, types = run.scenario, detections.rosbags_types(bagio.TYPESTORE)
+    tag_ids = scenario.tag_ids
+    records = [(m.stamp, f"/tags/{tag}/ranges", _range_msg(m))
+               for tag, ranges in run.ranges.items() for m in ranges]
     for stamp, boxes in run.frames:
         cloud = detections.encode(boxes, header(stamp, "camera_optical"), types)
         records += [(stamp, "/camera/detections", cloud),
                     (stamp, "/camera/camera_info", _camera_info(stamp, scenario))]
-    records += [(s, "/ground_truth/pose", _truth_msg(s, x, y, yaw, scenario.tag_height))
-                for s, x, y, yaw in run.truth]
+    records += [(s, "/" + truth_topic(tag, tag_ids), _truth_msg(s, x, y, yaw, scenario.tag_height))
+                for tag, truth in run.truth.items() for s, x, y, yaw in truth]
     records.sort(key=lambda r: r[0])
     with bagio.BagWriter(path) as bag:
-        bag.add_topic(ranges_topic, "sensor_msgs/msg/Range", bagio.SENSOR_DATA)
+        for tag in tag_ids:
+            bag.add_topic(f"/tags/{tag}/ranges", "sensor_msgs/msg/Range", bagio.SENSOR_DATA)
+            bag.add_topic("/" + truth_topic(tag, tag_ids), "geometry_msgs/msg/PoseStamped",
+                          bagio.RELIABLE)
         bag.add_topic("/camera/detections", "sensor_msgs/msg/PointCloud2", bagio.RELIABLE)
         bag.add_topic("/camera/camera_info", "sensor_msgs/msg/CameraInfo", bagio.SENSOR_DATA)
-        bag.add_topic("/ground_truth/pose", "geometry_msgs/msg/PoseStamped", bagio.RELIABLE)
         for stamp, topic, msg in records:
             bag.write(topic, msg, int(round(stamp * 1e9)))
 
 
-def scenario_params(scenario: Scenario, mode: str = "sequential", tag_ids: tuple = ("tag_1",)) -> dict:
+def scenario_params(scenario: Scenario, mode: str = "sequential") -> dict:
     """The fusion params YAML (as a dict) that describes a scenario."""
-    camera = scenario.camera()
-    orientation = look_at_orientation(scenario.camera_position, scenario.camera_target)
     parameters = {
-        "tag_ids": list(tag_ids),
+        "tag_ids": list(scenario.tag_ids),
         "tag_height": scenario.tag_height,
         "mode": mode,
         "range_sigma": scenario.range_sigma,
         "anchors": {k: [float(v) for v in xyz] for k, xyz in scenario.anchors.items()},
         "camera": {
             "frame_id": "camera_optical",
-            "position": [float(v) for v in camera.position],
-            "orientation": [round(float(v), 9) for v in orientation],
+            "position": [float(v) for v in scenario.camera_position],
+            "orientation": [round(float(v), 9) for v in scenario.camera_orientation()],
             "intrinsics": [float(v) for v in scenario.intrinsics],
             "distortion": [float(v) for v in scenario.distortion],
             "sigma_obj": 0.2,
+            "measurement": scenario.camera_measurement,
         },
     }
     return {NODE_NAME: {"ros__parameters": parameters}}
@@ -114,8 +120,9 @@ def main(argv: list[str] | None = None) -> int:
         write_bag(run, args.output)
         params_path = args.params_out or args.output.with_suffix(".yaml")
         params_path.write_text(yaml.safe_dump(scenario_params(scenario), sort_keys=False, default_flow_style=None))
-        print(f"wrote {args.output} ({len(run.ranges)} ranges, {len(run.frames)} frames) and "
-              f"{params_path}")
+        ranges = sum(len(r) for r in run.ranges.values())
+        print(f"wrote {args.output} ({len(run.ranges)} tag(s), {ranges} ranges, {len(run.frames)} "
+              f"frames) and {params_path}")
 
     return cli.run(PROG, body)
 

@@ -1,14 +1,17 @@
-"""Seeded scenarios of the paper's experiment (Sec. V, Fig. 4): ranges, detections, ground truth.
+"""Seeded scenarios: ranges, detections and ground truth of people walking with radio tags.
 
-A hallway 2.5 m x 20 m with five anchors on the walls and a camera at one end looking down it
-(image plane parallel to x). A person walks away from the camera (Fig. 4b) or towards it
-(Fig. 4c), weaving a little, with the tag in the right hand. Ranging is sequential over the
-anchors with Gaussian noise plus positive multipath (NLOS) outliers; detections are the projected
-body centre with pixel noise and lens distortion, with misses and occasional false positives.
+The paper's experiment (Sec. V, Fig. 4): a hallway 2.5 m x 20 m with five anchors on the walls
+and a camera at one end looking down it (image plane parallel to x); a person walks away from the
+camera (Fig. 4b) or towards it (Fig. 4c), weaving a little, the tag in the right hand. Beyond the
+paper: a tilted corner camera, a second (untagged) person with more clutter, and a public-transport
+car with ten tagged passengers walking in and out under a ceiling camera.
+Ranging is sequential over the anchors per tag, Gaussian noise plus positive multipath (NLOS)
+outliers; detections are the projected body centres with pixel noise and lens distortion, misses
+and false positives.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -23,49 +26,71 @@ IMAGE_SIZE = (640, 480)
 
 @dataclass(frozen=True)
 class Person:
-    """A walker: body-centre path and where the tag sits relative to the body."""
+    """A walker along a polyline, standing at its ends before and after; maybe with a tag.
 
-    start: tuple[float, float]
-    end: tuple[float, float]
+    Present from `appear` to `vanish` (s after the scenario start; None: the whole run), walking
+    from `start_time` at `speed` m/s, weaving sideways by `weave_amplitude` m.
+    """
+
+    path: tuple[tuple[float, float], ...]
+    tag_id: str | None = "tag_1"
     speed: float = 1.2
-    weave_amplitude: float = 0.35
+    start_time: float = 0.0
+    appear: float = 0.0
+    vanish: float | None = None
+    weave_amplitude: float = 0.0
     weave_period: float = 6.0
     hand_offset: float = 0.15
-    start_time: float = 0.0
 
     @property
-    def duration(self) -> float:
-        """Seconds from start to end."""
-        return float(np.linalg.norm(np.subtract(self.end, self.start))) / self.speed
+    def walk_duration(self) -> float:
+        """Seconds from the first to the last point of the path."""
+        return float(np.sum(np.linalg.norm(np.diff(self.path, axis=0), axis=1))) / self.speed
 
-    def heading(self) -> np.ndarray:
-        """Unit walking direction in the floor plane."""
-        d = np.subtract(self.end, self.start)
-        return d / np.linalg.norm(d)
+    def present(self, t: float) -> bool:
+        """Whether the person is in the scene at time t."""
+        return self.appear <= t and (self.vanish is None or t <= self.vanish)
+
+    def _segment(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """Point on the path at time t, the unit heading there, and the distance walked."""
+        walked = np.clip(t - self.start_time, 0.0, self.walk_duration) * self.speed
+        points = np.asarray(self.path, dtype=float)
+        last = len(points) - 2
+        for index, (a, b) in enumerate(zip(points[:-1], points[1:])):
+            length = float(np.linalg.norm(b - a))
+            if walked <= length or index == last:
+                heading = (b - a) / length
+                return a + heading * min(walked, length), heading, walked
+            walked -= length
+        raise ValueError("a path needs at least two points")
 
     def body(self, t: float) -> np.ndarray:
-        """Body centre (x, y) at time t (s after the scenario start)."""
-        s = np.clip(t - self.start_time, 0.0, self.duration)
-        h = self.heading()
-        lateral = np.array([h[1], -h[0]])
-        weave = self.weave_amplitude * np.sin(2 * np.pi * s / self.weave_period)
-        return np.asarray(self.start) + h * self.speed * s + lateral * weave
+        """Body centre (x, y) at time t."""
+        point, heading, walked = self._segment(t)
+        weave = self.weave_amplitude * np.sin(2 * np.pi * walked / self.speed / self.weave_period)
+        return point + np.array([heading[1], -heading[0]]) * weave
 
     def tag(self, t: float) -> np.ndarray:
         """Tag (x, y) at time t: carried in the right hand, beside the body."""
-        h = self.heading()
-        return self.body(t) + self.hand_offset * np.array([h[1], -h[0]])
+        _, heading, _ = self._segment(t)
+        return self.body(t) + self.hand_offset * np.array([heading[1], -heading[0]])
+
+    def heading(self, t: float) -> float:
+        """Walking direction (yaw, rad) at time t."""
+        _, h, _ = self._segment(t)
+        return float(np.arctan2(h[1], h[0]))
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything that is fixed in a run: anchors, camera, the people, the noise figures."""
+    """Everything fixed in a run: anchors, camera, the people, the noise figures."""
 
     name: str
     anchors: dict[str, tuple[float, float, float]]
     camera_position: tuple[float, float, float]
     camera_target: tuple[float, float, float]
     people: tuple[Person, ...]
+    duration: float
     tag_height: float = 1.0
     body_centre_height: float = 0.9
     body_height: float = 1.75
@@ -81,19 +106,23 @@ class Scenario:
     false_positive_probability: float = 0.05
     min_box_height: float = 40.0
     truth_rate: float = 30.0
+    camera_measurement: str = "paper"
     seed: int = 1
 
     @property
-    def duration(self) -> float:
-        """Seconds until the last person has finished walking."""
-        return max(p.start_time + p.duration for p in self.people)
+    def tag_ids(self) -> tuple[str, ...]:
+        """Ids of the tags carried in the scenario, in the order of the people."""
+        return tuple(p.tag_id for p in self.people if p.tag_id)
 
     def camera(self) -> CameraModel:
         """The scenario's camera model."""
         fx, fy, cx, cy = self.intrinsics
         return CameraModel.from_pose([fx, 0, cx, 0, fy, cy, 0, 0, 1], self.distortion,
-                                     self.camera_position,
-                                     look_at_orientation(self.camera_position, self.camera_target))
+                                     self.camera_position, self.camera_orientation())
+
+    def camera_orientation(self) -> np.ndarray:
+        """Quaternion (x, y, z, w) of the camera optical frame."""
+        return look_at_orientation(self.camera_position, self.camera_target)
 
 
 @dataclass
@@ -101,9 +130,9 @@ class SimulatedRun:
     """The measurements and truth of one run, stamps in seconds of ROS time."""
 
     scenario: Scenario
-    ranges: list[RangeMeasurement] = field(default_factory=list)
+    ranges: dict[str, list[RangeMeasurement]] = field(default_factory=dict)
     frames: list[tuple[float, list[Box]]] = field(default_factory=list)
-    truth: list[tuple[float, float, float, float]] = field(default_factory=list)
+    truth: dict[str, list[tuple[float, float, float, float]]] = field(default_factory=dict)
 
 
 HALLWAY_ANCHORS = {
@@ -113,33 +142,93 @@ HALLWAY_ANCHORS = {
     "anchor_4": (2.5, 14.0, 2.2),
     "anchor_5": (0.0, 18.0, 2.2),
 }
+HALLWAY_NEAR, HALLWAY_FAR = (1.25, 1.5), (1.25, 18.5)
+
+
+def _hallway_walker(direction: str, **options) -> Person:
+    path = (HALLWAY_NEAR, HALLWAY_FAR) if direction == "away" else (HALLWAY_FAR, HALLWAY_NEAR)
+    return Person(path=path, weave_amplitude=0.35, **options)
 
 
 def hallway(direction: str, seed: int = 1) -> Scenario:
     """The paper's hallway: a person walking `away` from the camera (Fig. 4b) or `towards` it."""
-    near, far = (1.25, 1.5), (1.25, 18.5)
-    start, end = (near, far) if direction == "away" else (far, near)
+    person = _hallway_walker(direction)
     return Scenario(name=f"hallway_{direction}", anchors=HALLWAY_ANCHORS,
                     camera_position=(1.25, -1.0, 1.4), camera_target=(1.25, 20.0, 1.4),
-                    people=(Person(start=start, end=end),), seed=seed)
+                    people=(person,), duration=person.walk_duration, seed=seed)
+
+
+def hallway_tilted(seed: int = 1) -> Scenario:
+    """The hallway seen by a corner camera high on the end wall, pitched 25 deg down, yawed 16."""
+    person = _hallway_walker("away")
+    return Scenario(name="hallway_tilted", anchors=HALLWAY_ANCHORS,
+                    camera_position=(0.2, -1.0, 2.6), camera_target=(1.8, 4.5, 0.0),
+                    people=(person,), duration=person.walk_duration, camera_measurement="pixel",
+                    seed=seed)
+
+
+def hallway_two_people(seed: int = 1) -> Scenario:
+    """The tagged walker of Fig. 4b, an untagged person walking the other way, 10 % clutter."""
+    tagged = _hallway_walker("away")
+    other = Person(path=((2.0, 17.0), (0.6, 2.0)), tag_id=None, speed=1.0)
+    return Scenario(name="hallway_two_people", anchors=HALLWAY_ANCHORS,
+                    camera_position=(1.25, -1.0, 1.4), camera_target=(1.25, 20.0, 1.4),
+                    people=(tagged, other), duration=tagged.walk_duration,
+                    false_positive_probability=0.10, camera_measurement="pixel", seed=seed)
+
+
+CAR_ANCHORS = {
+    "anchor_1": (0.0, 1.0, 2.0), "anchor_2": (2.6, 3.0, 2.0), "anchor_3": (0.0, 5.0, 2.0),
+    "anchor_4": (2.6, 7.0, 2.0), "anchor_5": (0.0, 9.0, 2.0), "anchor_6": (2.6, 11.0, 2.0),
+}
+CAR_DOORS = ((0.3, 3.0), (0.3, 9.0))
+
+
+def car(seed: int = 1) -> Scenario:
+    """A public-transport car 2.6 m x 12 m: ten tagged passengers walk in and out by two doors
+    under a ceiling camera at one end looking down the aisle; clutter detections."""
+    rng = np.random.default_rng(1000 + seed)
+    people = []
+    for k in range(10):
+        door = np.array(CAR_DOORS[k % 2])
+        seat = (float(rng.choice([0.6, 2.0])), float(rng.uniform(2.0, 11.0)))
+        aisle_in, aisle_seat = (1.3, float(door[1])), (1.3, seat[1])
+        start = float(rng.uniform(0.0, 14.0))
+        boarding = k < 6
+        path = ((tuple(door), aisle_in, aisle_seat, seat) if boarding
+                else (seat, aisle_seat, aisle_in, tuple(door)))
+        walker = Person(path=path, tag_id=f"tag_{k + 1}", speed=float(rng.uniform(0.8, 1.3)),
+                        start_time=start, appear=start if boarding else 0.0)
+        if not boarding:
+            walker = replace(walker, vanish=start + walker.walk_duration)
+        people.append(walker)
+    return Scenario(name="car", anchors=CAR_ANCHORS, camera_position=(1.3, -0.2, 2.4),
+                    camera_target=(1.3, 6.0, 0.0), people=tuple(people), duration=24.0,
+                    intrinsics=(400.0, 400.0, 320.0, 240.0), false_positive_probability=0.10,
+                    camera_measurement="pixel", seed=seed)
 
 
 SCENARIOS = {"hallway_away": lambda seed: hallway("away", seed),
-             "hallway_towards": lambda seed: hallway("towards", seed)}
+             "hallway_towards": lambda seed: hallway("towards", seed),
+             "hallway_tilted": hallway_tilted,
+             "hallway_two_people": hallway_two_people,
+             "car": car}
 
 
 def simulate(scenario: Scenario) -> SimulatedRun:
     """Draw one seeded run of the scenario."""
     rng = np.random.default_rng(scenario.seed)
     run = SimulatedRun(scenario)
-    person = scenario.people[0]
-    run.ranges = _ranges(scenario, person, rng)
+    for person in scenario.people:
+        if person.tag_id:
+            run.ranges[person.tag_id] = _ranges(scenario, person, rng)
     run.frames = _frames(scenario, rng)
-    steps = np.arange(0.0, scenario.duration, 1.0 / scenario.truth_rate)
-    for t in steps:
-        x, y = person.tag(t)
-        h = person.heading()
-        run.truth.append((START_STAMP + t, x, y, float(np.arctan2(h[1], h[0]))))
+    for person in scenario.people:
+        if person.tag_id:
+            run.truth[person.tag_id] = [
+                (START_STAMP + t, *person.tag(t), person.heading(t))
+                for t in np.arange(0.0, scenario.duration, 1.0 / scenario.truth_rate)
+                if person.present(t)]
     return run
 
 
@@ -147,6 +236,8 @@ def _ranges(scenario: Scenario, person: Person, rng: np.random.Generator) -> lis
     names = sorted(scenario.anchors)
     ranges = []
     for k, t in enumerate(np.arange(0.0, scenario.duration, 1.0 / scenario.ranging_rate)):
+        if not person.present(t):
+            continue
         anchor_id = names[k % len(names)]
         tag = np.array([*person.tag(t), scenario.tag_height])
         distance = np.linalg.norm(tag - np.asarray(scenario.anchors[anchor_id]))
@@ -172,8 +263,8 @@ def _frames(scenario: Scenario, rng: np.random.Generator) -> list[tuple[float, l
 
 def _person_box(scenario: Scenario, camera: CameraModel, person: Person, t: float,
                 rng: np.random.Generator) -> Box | None:
-    """The detector's box of a person, or None when missed or not fully in view."""
-    if not person.start_time <= t <= person.start_time + person.duration:
+    """The detector's box of a person, or None when absent, missed or not fully in view."""
+    if not person.present(t):
         return None
     centre = np.array([*person.body(t), scenario.body_centre_height])
     pixel, depth = camera.project(centre)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from scipy.linalg import block_diag
 
 from people_detector.detections import Box
 
@@ -43,6 +44,7 @@ class Estimate:
     x: np.ndarray
     P: np.ndarray
     camera_used: bool
+    box: Box | None = None
 
 
 class TagTracker:
@@ -92,28 +94,75 @@ class TagTracker:
         if not self.initialised:
             self.startup_ranges.append(m)
             return self._try_start(m.stamp)
-        self._predict_to(m.stamp)
+        self.predict_to(m.stamp)
         if self.config.mode == "paper":
             self.range_window.append(m)
             return self._paper_cycle(m.stamp)
         return self._sequential_range(m)
 
     def add_detections(self, stamp: float, boxes: Sequence[Box]) -> Estimate | None:
-        """Feed one processed camera frame (possibly empty); returns an estimate if it was used."""
-        self.counts["detections"] += 1
-        if self.camera is None or not boxes:
-            return None
-        if not self.initialised:
-            self.counts["rejected_detections.before_start"] += 1
-            return None
-        if self.stamp is not None and stamp < self.stamp:
-            self.counts["rejected_detections.out_of_order"] += 1
+        """Feed one processed camera frame (possibly empty); returns an estimate if it was used.
+
+        With one tag the box used is the usable one nearest the predicted tag (Mahalanobis);
+        association.assign_detections shares boxes out among several tags instead.
+        """
+        if not self.accepts_frame(stamp, boxes):
             return None
         if self.config.mode == "paper":
             self.pending_boxes = list(boxes)
             return None
-        self._predict_to(stamp)
-        return self._sequential_camera(boxes)
+        self.predict_to(stamp)
+        candidates = self.camera_candidates(boxes)
+        if not candidates:
+            return None
+        distance_squared, _, observation = min(candidates, key=lambda c: c[0])
+        return self.apply_camera(observation, distance_squared)
+
+    def accepts_frame(self, stamp: float, boxes: Sequence[Box]) -> bool:
+        """Count the frame; True when it can update this filter (camera, boxes, state, order)."""
+        self.counts["detections"] += 1
+        if self.camera is None or not boxes:
+            return False
+        if not self.initialised:
+            self.counts["rejected_detections.before_start"] += 1
+            return False
+        if stamp < self.stamp:
+            self.counts["rejected_detections.out_of_order"] += 1
+            return False
+        return True
+
+    def camera_candidates(self, boxes: Sequence[Box]) -> list[tuple[float, int, CameraObservation]]:
+        """(squared Mahalanobis distance, box index, observation) of each usable box."""
+        candidates = []
+        for index, box in enumerate(boxes):
+            observation = observe_box(box, self.x, self.camera, self.config.camera,
+                                      self.config.tag_height)
+            if isinstance(observation, str):
+                self.counts[f"rejected_detections.{observation}"] += 1
+                continue
+            S = ekf.innovation_covariance(self.P, observation.H, observation.R)
+            d2 = ekf.mahalanobis_squared(observation.innovation, S)
+            candidates.append((d2, index, observation))
+        return candidates
+
+    def camera_gate(self, observation: CameraObservation) -> float:
+        """Chi-square gate for the observation's degrees of freedom (same tail probability)."""
+        return ekf.gate_for_dof(self.config.gate_camera_chi2, observation.dof)
+
+    def apply_camera(self, observation: CameraObservation, distance_squared: float
+                     ) -> Estimate | None:
+        """Gate and fuse one camera observation (sequential mode)."""
+        if not ekf.passes_gate(distance_squared, self.camera_gate(observation)):
+            self.counts["rejected_detections.gated"] += 1
+            return None
+        if observation.dof == 1:
+            self.x, self.P = ekf.update_scalar(self.x, self.P, float(observation.innovation[0]),
+                                               observation.H[0], float(observation.R[0, 0]))
+        else:
+            self.x, self.P = ekf.update(self.x, self.P, observation.innovation, observation.H,
+                                        observation.R)
+        self.counts["camera_updates"] += 1
+        return self._estimate(True, observation.box)
 
     def _range_problem(self, m: RangeMeasurement) -> str | None:
         if m.anchor_id not in self.anchors:
@@ -155,7 +204,8 @@ class TagTracker:
         self.counts["starts"] += 1
         return self._estimate(False)
 
-    def _predict_to(self, stamp: float) -> None:
+    def predict_to(self, stamp: float) -> None:
+        """Predict the state to `stamp` (no-op for a stamp not after the current one)."""
         dt = stamp - self.stamp
         if dt > 0.0:
             self.x, self.P = motion.predict(self.x, self.P, dt, self.config.process_noise_q)
@@ -192,50 +242,23 @@ class TagTracker:
     def _paper_cycle(self, stamp: float) -> Estimate:
         """One cycle of Fig. 3: n latest ranges (Eq. 11, 22) and, if found, the object (Eq. 20-21)."""
         n = len(self.range_window)
-        rows, residuals, variances = [], [], []
+        rows, residuals, noise = [], [], []
         for i, m in enumerate(self.range_window, start=1):
             H, residual = self._range_row(m)
-            rows.append(H)
-            residuals.append(residual)
-            variances.append(self._variance(m) + (n - i))
-        observation = self._best_observation(self.pending_boxes)
+            rows.append(H[None, :])
+            residuals.append([residual])
+            noise.append([[self._variance(m) + (n - i)]])
+        candidates = self.camera_candidates(self.pending_boxes)
+        observation = min(candidates, key=lambda c: c[0])[2] if candidates else None
         self.pending_boxes = []
         if observation is not None:
             rows.append(observation.H)
-            residuals.append(observation.innovation(self.x))
-            variances.append(observation.R)
+            residuals.append(observation.innovation)
+            noise.append(observation.R)
             self.counts["camera_updates"] += 1
-        self.x, self.P = ekf.update(self.x, self.P, np.array(residuals), np.array(rows),
-                                    np.diag(variances))
-        return self._estimate(observation is not None)
+        self.x, self.P = ekf.update(self.x, self.P, np.concatenate(residuals), np.vstack(rows),
+                                    block_diag(*noise))
+        return self._estimate(observation is not None, observation and observation.box)
 
-    def _sequential_camera(self, boxes: Sequence[Box]) -> Estimate | None:
-        observation = self._best_observation(boxes)
-        if observation is None:
-            return None
-        updated = ekf.update_scalar(self.x, self.P, observation.innovation(self.x), observation.H,
-                                    observation.R, self.config.gate_camera_chi2)
-        if updated is None:
-            self.counts["rejected_detections.gated"] += 1
-            return None
-        self.x, self.P = updated
-        self.counts["camera_updates"] += 1
-        return self._estimate(True)
-
-    def _best_observation(self, boxes: Sequence[Box]) -> CameraObservation | None:
-        """The usable box nearest the predicted tag in Mahalanobis distance."""
-        best, best_d2 = None, math.inf
-        for box in boxes:
-            observation = observe_box(box, self.x, self.camera, self.config.camera,
-                                      self.config.tag_height)
-            if isinstance(observation, str):
-                self.counts[f"rejected_detections.{observation}"] += 1
-                continue
-            d2 = ekf.scalar_distance_squared(self.P, observation.H, observation.R,
-                                             observation.innovation(self.x))
-            if d2 < best_d2:
-                best, best_d2 = observation, d2
-        return best
-
-    def _estimate(self, camera_used: bool) -> Estimate:
-        return Estimate(self.stamp, self.x, self.P, camera_used)  # updates replace, never mutate
+    def _estimate(self, camera_used: bool, box: Box | None = None) -> Estimate:
+        return Estimate(self.stamp, self.x, self.P, camera_used, box)  # updates replace, never mutate
