@@ -16,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
@@ -38,6 +39,12 @@ ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+# Ranges come in bursts (one read of a transceiver, many tags): a deep best-effort queue keeps a
+# busy node from overwriting them; best effort stays compatible with every publisher.
+RANGES_IN = QoSProfile(depth=200, reliability=QoSReliabilityPolicy.BEST_EFFORT)
+# The per-tag outputs carry no QoS event handlers: each one costs the executor a waitable, which
+# matters with dozens of tags, and an incompatible subscriber is reported on its own side.
+QUIET = PublisherEventCallbacks(use_default_callbacks=False)
 
 
 def declare_parameters(node: Node) -> dict:
@@ -94,18 +101,20 @@ class FusionNode(Node):
         for tag in self.config.tag_ids:
             prefix = self._prefix(tag)
             self.pose_pub[tag] = self.create_publisher(PoseWithCovarianceStamped,
-                                                       prefix + "fused_pose", RELIABLE)
-            self.odom_pub[tag] = self.create_publisher(Odometry, prefix + "odometry", RELIABLE)
+                                                       prefix + "fused_pose", RELIABLE,
+                                                       event_callbacks=QUIET)
+            self.odom_pub[tag] = self.create_publisher(Odometry, prefix + "odometry", RELIABLE,
+                                                       event_callbacks=QUIET)
             self.wsn_pub[tag] = self.create_publisher(PoseWithCovarianceStamped,
-                                                      prefix + "wsn_pose", RELIABLE)
+                                                      prefix + "wsn_pose", RELIABLE,
+                                                      event_callbacks=QUIET)
         self.anchors_pub = self.create_publisher(MarkerArray, "anchors", LATCHED)
         self.debug_pub = self.create_publisher(Image, "camera/debug_image", qos_profile_sensor_data)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
 
     def _make_subscriptions(self) -> None:
         for tag in self.config.tag_ids:
-            self.create_subscription(Range, ranges_topic(tag), self._on_range_of(tag),
-                                     qos_profile_sensor_data)
+            self.create_subscription(Range, ranges_topic(tag), self._on_range_of(tag), RANGES_IN)
         if self.config.camera is not None:
             self.create_subscription(PointCloud2, "camera/detections", self._on_detections, RELIABLE)
             self.create_subscription(CameraInfo, "camera/camera_info", self._on_camera_info,
@@ -165,13 +174,15 @@ class FusionNode(Node):
     def _publish_estimate(self, tag_id: str, which: str, estimate) -> None:
         frame, height = self.config.world_frame, self.config.tag_height
         sigma_z = self.settings["tag_height_sigma"]
-        if which == "wsn":
-            self.wsn_pub[tag_id].publish(messages.pose_message(estimate, frame, height, sigma_z))
-        else:
-            self.pose_pub[tag_id].publish(messages.pose_message(estimate, frame, height, sigma_z))
-            self.odom_pub[tag_id].publish(messages.odometry_message(estimate, frame, tag_id, height,
-                                                                    sigma_z))
         self.published[which] += 1
+        if which == "wsn":
+            _publish_if_heard(self.wsn_pub[tag_id],
+                              lambda: messages.pose_message(estimate, frame, height, sigma_z))
+            return
+        _publish_if_heard(self.pose_pub[tag_id],
+                          lambda: messages.pose_message(estimate, frame, height, sigma_z))
+        _publish_if_heard(self.odom_pub[tag_id], lambda: messages.odometry_message(
+            estimate, frame, tag_id, height, sigma_z))
 
     def _watch_ranges(self) -> None:
         """Predict-only output for tags whose ranges stopped (sensor_timeout).
@@ -210,6 +221,12 @@ class FusionNode(Node):
             status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
             array_msg.status.append(status)
         self.diagnostics_pub.publish(array_msg)
+
+
+def _publish_if_heard(publisher, make_message) -> None:
+    """Build and publish only when someone subscribes (building messages is most of the cost)."""
+    if publisher.get_subscription_count() > 0:
+        publisher.publish(make_message())
 
 
 def usage() -> str:
