@@ -16,7 +16,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from wsn_fusion_ros import ekf
-from wsn_fusion_ros.evaluation import camera_model, load_bag, run_fusion
+from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
 from wsn_fusion_ros.params import build_config, load_params_file
 from wsn_fusion_ros.ranges import predicted_range, range_jacobian
 
@@ -66,7 +66,7 @@ def core_seconds(bag: Path, params: Path, mode: str) -> tuple[float, float, floa
         ranges = data.ranges[config.tag_ids[0]]
         read_s = min(read_s, time.perf_counter() - start)
         start = time.perf_counter()
-        run_fusion(config, camera_model(config, data.camera_info), data)
+        run_fusion(config, camera_models(config, data.camera_infos), data)
         filters_s = min(filters_s, time.perf_counter() - start)
     duration = max(m.stamp for m in ranges) - min(m.stamp for m in ranges)
     return read_s, filters_s, duration, len(ranges) + len(data.frames)

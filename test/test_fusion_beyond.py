@@ -8,6 +8,7 @@ import yaml
 from people_detector.detections import Box
 from wsn_fusion_ros.association import assign_detections
 from wsn_fusion_ros.evaluate import evaluate
+from wsn_fusion_ros.evaluation import camera_models
 from wsn_fusion_ros.params import build_config
 from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
 
@@ -59,11 +60,11 @@ def _two_tags():
                            "camera.position": [2.0, -1.0, 1.0],
                            "camera.orientation": [0.7071068, 0.0, 0.0, -0.7071068],
                            "camera.measurement": "pixel", "camera.box_centre_height": 1.0})
-    from wsn_fusion_ros.evaluation import camera_model
-    camera = camera_model(config, None)
+    cameras = camera_models(config, {})
+    camera = cameras["camera_optical"]
     trackers = {}
     for tag, x in (("tag_1", 1.0), ("tag_2", 3.0)):
-        tracker = TagTracker(config, camera)
+        tracker = TagTracker(config, cameras)
         tracker.add_range(RangeMeasurement(10.0, "a", 5.0, 0.01))
         tracker.x = np.array([x, 0.0, 5.0, 0.0])
         tracker.P = np.diag([0.05, 0.1, 0.05, 0.1])
@@ -81,13 +82,25 @@ def test_assignment_uses_each_box_once_and_prefers_the_global_best():
     # one box between the tags but nearer tag_1, one box right at tag_2: greedy nearest-first
     # would give both tags the middle box; the assignment gives each its own
     boxes = [_box(camera, 1.8, 5.0), _box(camera, 3.0, 5.0)]
-    updates = dict(assign_detections(trackers, 10.1, boxes))
+    updates = dict(assign_detections(trackers, 10.1, boxes, "camera_optical"))
     assert set(updates) == {"tag_1", "tag_2"}
     assert updates["tag_1"].box == boxes[0] and updates["tag_2"].box == boxes[1]
 
 
 def test_assignment_leaves_a_far_box_unused():
     camera, trackers = _two_tags()
-    updates = assign_detections(trackers, 10.1, [_box(camera, 1.0, 5.0), _box(camera, 6.0, 12.0)])
+    updates = assign_detections(trackers, 10.1, [_box(camera, 1.0, 5.0), _box(camera, 6.0, 12.0)],
+                                "camera_optical")
     assert [tag for tag, _ in updates] == ["tag_1"]
     assert trackers["tag_2"].counts["rejected_detections.unassigned"] == 1
+
+
+def test_second_camera_is_used_by_frame_id_and_helps(tmp_path):
+    both = run(tmp_path, "hallway_two_cameras")
+    params = yaml.safe_load((ROOT / "bags" / "hallway_two_cameras.yaml").read_text())
+    del params["fusion_node"]["ros__parameters"]["cameras"]
+    (tmp_path / "one.yaml").write_text(yaml.safe_dump(params))
+    one = evaluate(ROOT / "bags" / "hallway_two_cameras", tmp_path / "one.yaml", tmp_path / "one")
+    assert both["counts"]["camera_updates"] > 1.8 * one["counts"]["camera_updates"]
+    assert one["counts"]["by_reason"]["rejected_detections.unknown_camera"] > 150
+    assert both["fused"]["rmse_2d"] < one["fused"]["rmse_2d"] < 0.5 * one["wsn"]["rmse_2d"]

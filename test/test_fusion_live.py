@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wsn_fusion_ros.evaluation import camera_model, load_bag
+from wsn_fusion_ros.evaluation import camera_models, load_bag
 from wsn_fusion_ros.live import LiveFusion
 from wsn_fusion_ros.params import build_config, load_params_file
 from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
@@ -16,10 +16,10 @@ BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml
 
 def run_tracker(tracker, ranges, frames):
     """Reference: one tracker fed in stamp order (ranges first on equal stamps)."""
-    events = sorted([(m.stamp, 0, m) for m in ranges] + [(s, 1, b) for s, b in frames],
+    events = sorted([(m.stamp, 0, m, "") for m in ranges] + [(s, 1, b, f) for s, b, f in frames],
                     key=lambda e: (e[0], e[1]))
-    estimates = [tracker.add_range(p) if kind == 0 else tracker.add_detections(stamp, p)
-                 for stamp, kind, p in events]
+    estimates = [tracker.add_range(p) if kind == 0 else tracker.add_detections(stamp, p, frame)
+                 for stamp, kind, p, frame in events]
     return [e for e in estimates if e is not None]
 
 
@@ -38,20 +38,20 @@ def _feed(live, events, jitter, rng):
         if kind == "range":
             outputs += live.add_range("tag_1", payload, arrival)
         else:
-            outputs += live.add_detections(stamp, payload, arrival)
+            outputs += live.add_detections(stamp, payload[0], arrival, payload[1])
     return outputs + live.flush(float("inf"))
 
 
 def _events(data):
     return sorted([(m.stamp, "range", m) for m in data.ranges["tag_1"]]
-                  + [(s, "frame", b) for s, b in data.frames], key=lambda e: (e[0], e[1] != "range"))
+                  + [(s, "frame", (b, f)) for s, b, f in data.frames], key=lambda e: (e[0], e[1] != "range"))
 
 
 def test_reorder_window_restores_stamp_order_and_matches_offline(setup):
     config, data = setup
-    offline = run_tracker(TagTracker(config, camera_model(config, data.camera_info)),
+    offline = run_tracker(TagTracker(config, camera_models(config, data.camera_infos)),
                           data.ranges["tag_1"], data.frames)
-    live = LiveFusion(config, camera_model(config, data.camera_info), reorder_window=0.05,
+    live = LiveFusion(config, camera_models(config, data.camera_infos), reorder_window=0.05,
                       time_jump=1.0)
     outputs = _feed(live, _events(data), jitter=0.03, rng=np.random.default_rng(2))
     fused = [o.estimate for o in outputs if o.filter == "fused"]

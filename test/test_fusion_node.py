@@ -169,7 +169,8 @@ def test_debug_image_shows_the_projected_tag(graph):
     spin_for(executor, 0.5)
     assert len(debug) == 1
     pixels = np.frombuffer(bytes(debug[0].data), np.uint8).reshape(480, 640, 3)
-    u, v = fusion.camera.distort(fusion.camera.project(np.array([1.2, 8.0, 1.0]))[0])
+    camera = fusion.cameras["camera_optical"]
+    u, v = camera.distort(camera.project(np.array([1.2, 8.0, 1.0]))[0])
     patch = pixels[int(v) - 3:int(v) + 4, int(u) - 3:int(u) + 4]
     assert patch[..., 2].max() == 255 and patch[..., 0].max() == 0  # red dot at the tag
     assert fusion.counts["rejected_images.size_mismatch"] == 1

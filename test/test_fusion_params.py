@@ -70,3 +70,22 @@ def test_ranges_only_config_needs_no_camera(tmp_path):
     disabled = build_config({"anchors.a1": [0, 0, 1], "anchors.a2": [1, 0, 1],
                              "anchors.a3": [0, 1, 1], "camera.enabled": False})
     assert disabled.camera is None
+
+
+def test_further_cameras_take_their_pose_and_share_the_measurement_settings(tmp_path):
+    far = {"position": [1.0, 21.0, 1.4], "orientation": [0.0, 0.7071068, -0.7071068, 0.0]}
+    config = build_config(load_params_file(write(tmp_path, {
+        "anchors": ANCHORS, "camera": {**CAMERA, "intrinsics": [400, 400, 320, 240]},
+        "cameras": {"far": far}})))
+    main, second = config.cameras
+    assert (main.name, main.frame_id) == ("camera", "camera_optical")
+    assert (second.name, second.frame_id, second.position) == ("far", "far_optical",
+                                                               (1.0, 21.0, 1.4))
+    assert second.intrinsics == (400, 400, 320, 240)  # fallback taken from camera.*
+    for bad, name in (({"far": {"position": [0, 0, 1]}}, "cameras.far.orientation"),
+                      ({"far": {**far, "sigma_obj": 1.0}}, "cameras.far.sigma_obj"),
+                      ({"far": {**far, "frame_id": "camera_optical"}}, "cameras")):
+        with pytest.raises(ParamError) as error:
+            build_config(load_params_file(write(tmp_path, {"anchors": ANCHORS, "camera": CAMERA,
+                                                           "cameras": bad})))
+        assert str(error.value).startswith(name + ":")

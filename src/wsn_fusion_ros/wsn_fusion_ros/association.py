@@ -19,17 +19,17 @@ from .tracker import Estimate, TagTracker
 OUTSIDE_GATE = 1e12
 
 
-def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: Sequence[Box]
-                      ) -> list[tuple[str, Estimate]]:
-    """Fuse one camera frame into several tags' filters; returns (tag id, estimate) updates."""
-    active = [(tag, t) for tag, t in trackers.items() if t.accepts_frame(stamp, boxes)]
+def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: Sequence[Box],
+                      frame_id: str) -> list[tuple[str, Estimate]]:
+    """Fuse one frame of camera `frame_id` into several tags' filters; returns the updates."""
+    active = [(tag, t) for tag, t in trackers.items() if t.accepts_frame(stamp, boxes, frame_id)]
     if not active:
         return []
     cost = np.full((len(active), len(boxes)), OUTSIDE_GATE)
     observations = {}
     for row, (_, tracker) in enumerate(active):
         tracker.predict_to(stamp)
-        for d2, column, observation in tracker.camera_candidates(boxes):
+        for d2, column, observation in tracker.camera_candidates(boxes, frame_id):
             if ekf.passes_gate(d2, tracker.camera_gate(observation)):
                 cost[row, column] = d2
                 observations[row, column] = observation

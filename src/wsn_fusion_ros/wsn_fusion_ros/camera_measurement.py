@@ -34,6 +34,7 @@ class CameraObservation:
     H: np.ndarray
     R: np.ndarray
     box: Box
+    camera_frame: str
 
     @property
     def dof(self) -> int:
@@ -42,7 +43,8 @@ class CameraObservation:
 
 
 def observe_box(
-    box: Box, x_pred: np.ndarray, camera: CameraModel, config: CameraConfig, tag_height: float
+    box: Box, x_pred: np.ndarray, camera: CameraModel, config: CameraConfig, tag_height: float,
+    camera_frame: str = "",
 ) -> CameraObservation | str:
     """Observation of `box` given the predicted state, or the reason it cannot be one."""
     if box.score < config.min_score:
@@ -55,30 +57,30 @@ def observe_box(
         return "implausible_size"
     pixel = camera.undistort((box.u, box.v))
     if config.measurement == "pixel":
-        return _pixel_observation(box, pixel, x_pred, camera, config)
+        return _pixel_observation(box, pixel, x_pred, camera, config, camera_frame)
     point = camera.back_project(pixel, lam)
     H = np.zeros((1, STATE_DIM))
     if config.measurement == "paper":
         H[0, 0] = 1.0
         return CameraObservation(np.array([point[0] - x_pred[0]]), H,
-                                 np.array([[config.sigma_obj**2]]), box)
+                                 np.array([[config.sigma_obj**2]]), box, camera_frame)
     direction = camera.image_plane_direction()
     H[0, POSITION_COLUMNS] = direction
     sigma_metric = config.sigma_pixels * lam / camera.focal_length
     R = np.array([[sigma_metric**2 + config.sigma_tag_offset**2]])
     return CameraObservation(np.array([direction @ (point[:2] - x_pred[POSITION_COLUMNS])]), H, R,
-                             box)
+                             box, camera_frame)
 
 
 def _pixel_observation(box: Box, pixel: np.ndarray, x_pred: np.ndarray, camera: CameraModel,
-                       config: CameraConfig) -> CameraObservation:
+                       config: CameraConfig, camera_frame: str) -> CameraObservation:
     body = np.array([x_pred[0], x_pred[2], config.box_centre_height])
     predicted, _ = camera.project(body)
     J = camera.projection_jacobian(body)[:, :2]
     H = np.zeros((2, STATE_DIM))
     H[:, POSITION_COLUMNS] = J
     R = np.eye(2) * config.sigma_pixels**2 + J @ J.T * config.sigma_tag_offset**2
-    return CameraObservation(pixel - predicted, H, R, box)
+    return CameraObservation(pixel - predicted, H, R, box, camera_frame)
 
 
 def _plausible_height(height: float, expected: float, ratio_max: float) -> bool:

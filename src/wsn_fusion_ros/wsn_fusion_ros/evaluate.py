@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import cli
-from .evaluation import (BagData, EvaluationError, camera_model, check_anchors, load_bag, metrics,
+from .evaluation import (BagData, EvaluationError, camera_models, check_anchors, load_bag, metrics,
                          run_fusion, wrong_assignment_fraction, write_estimates)
 from .params import MODES, build_config, load_params_file
 from .plots import sigma_plot, trajectory_plot
@@ -31,8 +31,8 @@ def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = 
     config = build_config(flat, require_camera=False)
     data = load_bag(bag, config.tag_ids)
     _check(bag, config, flat, data)
-    camera = camera_model(config, data.camera_info)
-    series, counts = run_fusion(config, camera, data)
+    cameras = camera_models(config, data.camera_infos)
+    series, counts = run_fusion(config, cameras, data)
     output_dir.mkdir(parents=True, exist_ok=True)
     per_tag = {}
     for tag, tag_series in series.items():
@@ -43,9 +43,9 @@ def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = 
         "fused": _mean(per_tag, "fused"), "wsn": _mean(per_tag, "wsn"), "tags": per_tag}
     result["mode"] = config.mode
     result["counts"] = _counts(sum(counts.values(), Counter()), data)
-    if camera is not None:
+    if cameras:
         result["wrong_assignment_fraction"] = wrong_assignment_fraction(
-            series, data.truth, camera, BODY_CENTRE_HEIGHT)
+            series, data.truth, cameras, BODY_CENTRE_HEIGHT)
     (output_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
 

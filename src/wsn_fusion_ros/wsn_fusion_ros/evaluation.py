@@ -24,8 +24,8 @@ from .live import LiveFusion
 from .tracker import Estimate, RangeMeasurement, TagTracker
 
 RANGE_TYPE = "sensor_msgs/msg/Range"
-DETECTIONS_TOPIC = "camera/detections"
-CAMERA_INFO_TOPIC = "camera/camera_info"
+DETECTIONS_TYPE = "sensor_msgs/msg/PointCloud2"
+CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 TRUTH_TOPIC = "ground_truth/pose"
 CSV_HEADER = ("t", "x", "y", "vx", "vy", "var_x", "cov_xy", "var_y")
 
@@ -39,8 +39,8 @@ class BagData:
     """What the evaluation needs from a bag, decoded."""
 
     ranges: dict[str, list[RangeMeasurement]] = field(default_factory=dict)
-    frames: list[tuple[float, list[Box]]] = field(default_factory=list)
-    camera_info: tuple[list[float], list[float]] | None = None
+    frames: list[tuple[float, list[Box], str]] = field(default_factory=list)
+    camera_infos: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
     truth: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
     malformed_detections: int = 0
 
@@ -55,9 +55,10 @@ def _relative(topic: str) -> str:
 
 
 def load_bag(path: str | Path, tag_ids: Sequence[str]) -> BagData:
-    """Ranges and ground truth of the given tags, detections and first CameraInfo of a bag.
+    """Ranges and ground truth of the given tags, detections and first CameraInfo per camera.
 
-    Ground truth is `ground_truth/pose` for a single tag, `tags/<tag_id>/ground_truth/pose` each.
+    Detections are every `<camera>/detections` PointCloud2, known by their frame_id; ground truth
+    is `ground_truth/pose` for a single tag, `tags/<tag_id>/ground_truth/pose` for each of several.
     """
     data = BagData(ranges={tag: [] for tag in tag_ids}, truth={tag: [] for tag in tag_ids})
     ranges_of = {_relative(ranges_topic(tag)): tag for tag in tag_ids}
@@ -68,10 +69,11 @@ def load_bag(path: str | Path, tag_ids: Sequence[str]) -> BagData:
         topic = _relative(message.topic)
         if topic in ranges_of and message.msgtype == RANGE_TYPE:
             data.ranges[ranges_of[topic]].append(range_from_msg(message.msg))
-        elif topic.endswith(DETECTIONS_TOPIC):
+        elif topic.endswith("detections") and message.msgtype == DETECTIONS_TYPE:
             _add_frame(data, message.msg)
-        elif topic.endswith(CAMERA_INFO_TOPIC) and data.camera_info is None:
-            data.camera_info = (list(message.msg.k), list(message.msg.d))
+        elif topic.endswith("camera_info") and message.msgtype == CAMERA_INFO_TYPE:
+            data.camera_infos.setdefault(message.msg.header.frame_id,
+                                         (list(message.msg.k), list(message.msg.d)))
         elif topic in truth_of:
             p = message.msg.pose.position
             data.truth[truth_of[topic]].append((bagio.stamp_seconds(message.msg.header), p.x, p.y))
@@ -86,38 +88,41 @@ def range_from_msg(msg: Any) -> RangeMeasurement:
 
 def _add_frame(data: BagData, cloud: Any) -> None:
     try:
-        data.frames.append((bagio.stamp_seconds(cloud.header), decode(cloud)))
+        data.frames.append((bagio.stamp_seconds(cloud.header), decode(cloud),
+                            cloud.header.frame_id))
     except DetectionsFormatError:
         data.malformed_detections += 1
 
 
-def run_fusion(config: FusionConfig, camera: CameraModel | None, data: BagData
+def run_fusion(config: FusionConfig, cameras: dict[str, CameraModel], data: BagData
                ) -> tuple[dict[str, dict[str, list[Estimate]]], dict[str, Counter]]:
     """The live loop (LiveFusion) over the bag in stamp order.
 
     Returns {tag: {"fused": [...], "wsn": [...]}} and each tag's fused-filter counts.
     """
-    fusion = LiveFusion(config, camera, reorder_window=0.0, time_jump=math.inf)
+    fusion = LiveFusion(config, cameras, reorder_window=0.0, time_jump=math.inf)
     events = [(m.stamp, 0, tag, m) for tag, ranges in data.ranges.items() for m in ranges]
-    events += [(stamp, 1, "", boxes) for stamp, boxes in data.frames]
+    events += [(stamp, 1, frame_id, boxes) for stamp, boxes, frame_id in data.frames]
     events.sort(key=lambda e: (e[0], e[1]))
     series = {tag: {"wsn": [], "fused": []} for tag in config.tag_ids}
     for stamp, kind, tag, payload in events:
         outputs = (fusion.add_range(tag, payload, stamp) if kind == 0
-                   else fusion.add_detections(stamp, payload, stamp))
+                   else fusion.add_detections(stamp, payload, stamp, tag))
         for output in outputs:
             series[output.tag_id][output.filter].append(output.estimate)
     return series, {tag: fusion.fused[tag].counts for tag in config.tag_ids}
 
 
-def camera_model(config: FusionConfig, camera_info: tuple[list[float], list[float]] | None
-                 ) -> CameraModel | None:
-    """The camera of the config, with intrinsics from the bag's CameraInfo when it has one."""
-    if config.camera is None:
-        return None
-    cam = config.camera
-    model = CameraModel.from_pose(cam.K, cam.distortion, cam.position, cam.orientation)
-    return model.with_intrinsics(*camera_info) if camera_info else model
+def camera_models(config: FusionConfig, camera_infos: dict[str, tuple[list[float], list[float]]]
+                  ) -> dict[str, CameraModel]:
+    """{optical frame id: model} of the configured cameras, with the intrinsics of a CameraInfo
+    of that frame id where there is one (else the params' fallback)."""
+    models = {}
+    for spec in config.cameras:
+        model = CameraModel.from_pose(spec.K, spec.distortion, spec.position, spec.orientation)
+        info = camera_infos.get(spec.frame_id)
+        models[spec.frame_id] = model.with_intrinsics(*info) if info else model
+    return models
 
 
 def estimates_from_poses(poses: Sequence[Any]) -> list[Estimate]:
@@ -188,7 +193,7 @@ def metrics(estimates: Sequence[Estimate], truth: Sequence[tuple[float, float, f
 
 def wrong_assignment_fraction(series: dict[str, dict[str, list[Estimate]]],
                               truth: dict[str, list[tuple[float, float, float]]],
-                              camera: CameraModel, body_height: float) -> float | None:
+                              cameras: dict[str, CameraModel], body_height: float) -> float | None:
     """Share of camera updates whose box is nearer (in pixels) another tag's true position than
     the updated tag's own, or farther than a box width from every tag (clutter, untagged people).
     """
@@ -197,7 +202,7 @@ def wrong_assignment_fraction(series: dict[str, dict[str, list[Estimate]]],
         return None
     wrong = 0
     for tag, estimate in used:
-        distances = {}
+        camera, distances = cameras[estimate.camera_frame], {}
         for other, track in truth.items():
             xy = truth_at(track, np.array([estimate.stamp]))[0]
             if np.isnan(xy[0]):

@@ -1,6 +1,7 @@
 """`fusion_node`: the live EKF fusion of ranges and person detections (thin ROS shell over live.py).
 
-Subscribes `tags/<tag_id>/ranges`, `camera/detections` and `camera/camera_info`; publishes
+Subscribes `tags/<tag_id>/ranges`, `camera/detections` and `camera/camera_info` (and
+`<name>/detections`, `<name>/camera_info` of each further camera `cameras.<name>`); publishes
 `fused_pose`, `odometry`, `wsn_pose` (one set under `tags/<tag_id>/` per tag when several are
 tracked), `anchors` with the covariance ellipses, and `diagnostics`.
 """
@@ -29,10 +30,11 @@ from people_detector.imaging import ImageRejected, bgr_to_image_fields, draw_box
 from . import messages
 from .bagio import stamp_seconds
 from .cli import params_file_problem
-from .evaluation import camera_model, range_from_msg, ranges_topic
+from .evaluation import camera_models, range_from_msg, ranges_topic
 from .live import LiveFusion, Output
 from .overlay import draw_tag
-from .params import NODE_SCHEMA, SCHEMA, ParamError, ParamSpec, build_config, node_settings
+from .params import (MAIN_CAMERA, NODE_SCHEMA, SCHEMA, ParamError, ParamSpec, build_config,
+                     node_settings)
 
 NAME = "fusion_node"
 ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
@@ -77,13 +79,13 @@ class FusionNode(Node):
         flat = declare_parameters(self)
         self.config = build_config(flat)
         self.settings = node_settings(flat)
-        self.camera = camera_model(self.config, None)
-        self.fusion = LiveFusion(self.config, self.camera, self.settings["reorder_window"],
+        self.cameras = camera_models(self.config, {})
+        self.fusion = LiveFusion(self.config, self.cameras, self.settings["reorder_window"],
                                  self.settings["time_jump"])
         self.counts: Counter[str] = Counter()
         self.last_range: dict[str, float] = {}
         self.last_detection: float | None = None
-        self.last_boxes: list = []
+        self.last_boxes: dict[str, list] = {}
         self.published: Counter[str] = Counter()
         self._make_publishers()
         self._make_subscriptions()
@@ -115,13 +117,14 @@ class FusionNode(Node):
     def _make_subscriptions(self) -> None:
         for tag in self.config.tag_ids:
             self.create_subscription(Range, ranges_topic(tag), self._on_range_of(tag), RANGES_IN)
-        if self.config.camera is not None:
-            self.create_subscription(PointCloud2, "camera/detections", self._on_detections, RELIABLE)
-            self.create_subscription(CameraInfo, "camera/camera_info", self._on_camera_info,
+        for spec in self.config.cameras:
+            self.create_subscription(PointCloud2, f"{spec.name}/detections", self._on_detections,
+                                     RELIABLE)
+            self.create_subscription(CameraInfo, f"{spec.name}/camera_info", self._on_camera_info,
                                      qos_profile_sensor_data)
-            if self.settings["publish_debug_image"]:
-                self.create_subscription(Image, "camera/image_raw", self._on_image,
-                                         qos_profile_sensor_data)
+        if self.config.cameras and self.settings["publish_debug_image"]:
+            self.create_subscription(Image, f"{MAIN_CAMERA}/image_raw", self._on_image,
+                                     qos_profile_sensor_data)
 
     def _on_range_of(self, tag_id: str):
         def on_range(msg: Range) -> None:
@@ -130,7 +133,8 @@ class FusionNode(Node):
         return on_range
 
     def _on_detections(self, msg: PointCloud2) -> None:
-        if msg.header.frame_id != self.config.camera.frame_id:
+        """Detections of any configured camera, known by their optical frame id."""
+        if msg.header.frame_id not in self.cameras:
             self.counts["rejected_detections.unknown_camera_frame"] += 1
             return
         try:
@@ -138,30 +142,38 @@ class FusionNode(Node):
         except DetectionsFormatError:
             self.counts["rejected_detections.malformed"] += 1
             return
-        self.last_detection, self.last_boxes = time.monotonic(), boxes
-        self._publish(self.fusion.add_detections(stamp_seconds(msg.header), boxes, time.monotonic()))
+        self.last_detection, self.last_boxes[msg.header.frame_id] = time.monotonic(), boxes
+        self._publish(self.fusion.add_detections(stamp_seconds(msg.header), boxes, time.monotonic(),
+                                                 msg.header.frame_id))
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
+        frame_id = msg.header.frame_id
+        if frame_id not in self.cameras:
+            self.counts["rejected_camera_info.unknown_camera_frame"] += 1
+            return
         if msg.k[0] <= 0.0:
             self.counts["rejected_camera_info.uncalibrated"] += 1
             return
-        camera = self.camera.with_intrinsics(msg.k, msg.d)
-        if not (camera.K == self.camera.K).all() or list(camera.D) != list(self.camera.D):
-            self.camera = camera
-            self.fusion.set_camera(camera)
+        current = self.cameras[frame_id]
+        camera = current.with_intrinsics(msg.k, msg.d)
+        if not (camera.K == current.K).all() or list(camera.D) != list(current.D):
+            self.cameras[frame_id] = camera
+            self.fusion.set_camera(frame_id, camera)
             self.counts["camera_info_updates"] += 1
 
     def _on_image(self, msg: Image) -> None:
         """camera/debug_image: the latest boxes and each tag predicted to the image stamp."""
+        camera = self.cameras[self.config.cameras[0].frame_id]
         try:
-            frame = draw_boxes(image_to_bgr(msg), self.last_boxes)
+            frame = draw_boxes(image_to_bgr(msg), self.last_boxes.get(self.config.cameras[0].frame_id,
+                                                                       []))
         except ImageRejected as rejected:
             self.counts[f"rejected_images.{rejected.reason}"] += 1
             return
         for tag_id, tracker in self.fusion.fused.items():
             estimate = tracker.predicted(stamp_seconds(msg.header))
             if estimate is not None:
-                draw_tag(frame, self.camera, estimate.x, self.config.tag_height, tag_id)
+                draw_tag(frame, camera, estimate.x, self.config.tag_height, tag_id)
         self.debug_pub.publish(Image(header=msg.header, **bgr_to_image_fields(frame)))
 
     def _flush(self) -> None:
@@ -233,7 +245,9 @@ def usage() -> str:
     """--help text: the parameters with their defaults and descriptions."""
     lines = [f"usage: {NAME} [--help] [--ros-args --params-file FILE | -p NAME:=VALUE ...]", "",
              __doc__.strip(), "", "parameters (ROS params YAML, section fusion_node or /**):",
-             "  anchors.<frame_id>: [x, y, z]  anchor positions, m (at least 3)"]
+             "  anchors.<frame_id>: [x, y, z]  anchor positions, m (at least 3)",
+             "  cameras.<name>.{frame_id, position, orientation, intrinsics, distortion}: further "
+             "cameras (topics <name>/detections, <name>/camera_info)"]
     lines += [f"  {s.name} (default {s.default!r}): {s.description}" for s in SCHEMA + NODE_SCHEMA]
     return "\n".join(lines)
 

@@ -38,12 +38,12 @@ class Output:
 class LiveFusion:
     """Fused and WSN-only trackers per tag, fed through one reorder window."""
 
-    def __init__(self, config: FusionConfig, camera: CameraModel | None, reorder_window: float,
-                 time_jump: float) -> None:
+    def __init__(self, config: FusionConfig, cameras: dict[str, CameraModel] | None,
+                 reorder_window: float, time_jump: float) -> None:
         self.config = config
         self.reorder_window = reorder_window
         self.time_jump = time_jump
-        self.fused = {tag: TagTracker(config, camera) for tag in config.tag_ids}
+        self.fused = {tag: TagTracker(config, cameras) for tag in config.tag_ids}
         wsn_config = dataclasses.replace(config, camera=None)
         self.wsn = {tag: TagTracker(wsn_config, None) for tag in config.tag_ids}
         self.counts: Counter[str] = Counter()
@@ -52,18 +52,20 @@ class LiveFusion:
         self.last_applied: float | None = None
         self.newest_seen: float | None = None
 
-    def set_camera(self, camera: CameraModel) -> None:
-        """New camera model (e.g. intrinsics from a CameraInfo) for every fused tracker."""
+    def set_camera(self, frame_id: str, camera: CameraModel) -> None:
+        """New model of a configured camera (e.g. intrinsics from a CameraInfo), for every tag."""
         for tracker in self.fused.values():
-            tracker.camera = camera if self.config.camera is not None else None
+            if frame_id in tracker.cameras:
+                tracker.cameras[frame_id] = camera
 
     def add_range(self, tag_id: str, m: RangeMeasurement, arrival: float) -> list[Output]:
         """Queue a range of a tag; returns what became ready to publish."""
         return self._add(m.stamp, RANGE, (tag_id, m), arrival)
 
-    def add_detections(self, stamp: float, boxes: Sequence[Box], arrival: float) -> list[Output]:
-        """Queue one processed camera frame; returns what became ready to publish."""
-        return self._add(stamp, DETECTIONS, list(boxes), arrival)
+    def add_detections(self, stamp: float, boxes: Sequence[Box], arrival: float,
+                       frame_id: str) -> list[Output]:
+        """Queue one processed frame of camera `frame_id`; returns what became ready to publish."""
+        return self._add(stamp, DETECTIONS, (frame_id, list(boxes)), arrival)
 
     def flush(self, now: float) -> list[Output]:
         """Apply every queued measurement that has waited the reorder window (arrival clock)."""
@@ -99,10 +101,11 @@ class LiveFusion:
                 if estimate is not None:
                     outputs.append(Output(tag_id, name, estimate))
             return outputs
+        frame_id, boxes = payload
         if len(self.fused) > 1 and self.config.mode == "sequential":
-            updates = assign_detections(self.fused, stamp, payload)
+            updates = assign_detections(self.fused, stamp, boxes, frame_id)
         else:
-            updates = [(tag_id, tracker.add_detections(stamp, payload))
+            updates = [(tag_id, tracker.add_detections(stamp, boxes, frame_id))
                        for tag_id, tracker in self.fused.items()]
         return [Output(tag_id, "fused", e) for tag_id, e in updates if e is not None]
 

@@ -6,6 +6,7 @@ value is checked against the schema; an error names the parameter in one line.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +17,9 @@ import yaml
 
 NODE_NAME = "fusion_node"
 ANCHOR_PREFIX = "anchors."
+EXTRA_CAMERA_PREFIX = "cameras."
+MAIN_CAMERA = "camera"
+CAMERA_POSE_KEYS = ("frame_id", "position", "orientation", "intrinsics", "distortion")
 MODES = ("paper", "sequential")
 CAMERA_MEASUREMENTS = ("paper", "image_plane", "pixel")
 STARTS = ("multilateration", "fixed")
@@ -146,6 +150,19 @@ class CameraConfig:
     sigma_tag_offset: float
     box_centre_height: float
 
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """One camera: its name (topic namespace: `<name>/detections`), optical frame id and pose."""
+
+    name: str
+    frame_id: str
+    position: tuple[float, ...]
+    orientation: tuple[float, ...]
+    intrinsics: tuple[float, ...]
+    distortion: tuple[float, ...]
+
     @property
     def K(self) -> list[float]:
         """Row-major 3x3 intrinsic matrix A of Eq. 15 from the fallback intrinsics."""
@@ -174,6 +191,7 @@ class FusionConfig:
     gate_camera_chi2: float
     reset_after_rejections: int
     camera: CameraConfig | None
+    cameras: tuple[CameraSpec, ...] = ()
 
 
 def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:
@@ -214,7 +232,8 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
 
     With `require_camera` False (a ranges-only bag), missing camera settings disable the camera.
     """
-    unknown = [k for k in flat if k not in SPECS and not k.startswith(ANCHOR_PREFIX)]
+    unknown = [k for k in flat if k not in SPECS and not k.startswith(ANCHOR_PREFIX)
+               and not k.startswith(EXTRA_CAMERA_PREFIX)]
     if unknown:
         raise ParamError(f"{unknown[0]}: unknown parameter")
     for spec in NODE_SCHEMA:
@@ -234,7 +253,37 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
     if not values["tag_ids"] or not all(isinstance(t, str) and t for t in values["tag_ids"]):
         raise ParamError("tag_ids: must be a non-empty list of tag id strings")
     plain = {k: _tuple(v) for k, v in values.items() if "." not in k}
-    return FusionConfig(anchors=anchors, camera=camera, **plain)
+    cameras = (_camera_specs(flat, values) if camera else ())
+    return FusionConfig(anchors=anchors, camera=camera, cameras=cameras, **plain)
+
+
+def _camera_specs(flat: Mapping[str, Any], values: Mapping[str, Any]) -> tuple[CameraSpec, ...]:
+    """The main camera (`camera.*`) and any further ones (`cameras.<name>.*`, same settings keys
+    for the pose; the measurement settings of `camera.*` apply to all)."""
+    main = {key: values[f"camera.{key}"] for key in CAMERA_POSE_KEYS}
+    specs = [CameraSpec(MAIN_CAMERA, **{k: _tuple(v) for k, v in main.items()})]
+    names = sorted({k[len(EXTRA_CAMERA_PREFIX):].split(".")[0] for k in flat
+                    if k.startswith(EXTRA_CAMERA_PREFIX)})
+    for name in names:
+        pose = {}
+        for key in CAMERA_POSE_KEYS:
+            full = f"{EXTRA_CAMERA_PREFIX}{name}.{key}"
+            template = SPECS[f"camera.{key}"]
+            if full not in flat and key in ("position", "orientation"):
+                raise ParamError(f"{full}: missing")
+            default = f"{name}_optical" if key == "frame_id" else main[key]
+            pose[key] = _tuple(_checked(dataclasses.replace(template, name=full),
+                                        flat.get(full, default)))
+        specs.append(CameraSpec(name, **pose))
+    unknown = [k for k in flat if k.startswith(EXTRA_CAMERA_PREFIX)
+               and k.split(".")[-1] not in CAMERA_POSE_KEYS]
+    if unknown:
+        raise ParamError(f"{unknown[0]}: unknown parameter (a camera takes "
+                         f"{', '.join(CAMERA_POSE_KEYS)})")
+    frame_ids = [spec.frame_id for spec in specs]
+    if len(set(frame_ids)) != len(frame_ids):
+        raise ParamError("cameras: every camera needs its own frame_id")
+    return tuple(specs)
 
 
 def node_settings(flat: Mapping[str, Any]) -> dict[str, Any]:

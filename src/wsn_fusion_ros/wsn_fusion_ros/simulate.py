@@ -32,14 +32,14 @@ def _range_msg(m: Any) -> Any:
                                       range=m.distance, variance=m.variance)
 
 
-def _camera_info(stamp: float, scenario: Scenario) -> Any:
+def _camera_info(stamp: float, scenario: Scenario, frame_id: str) -> Any:
     fx, fy, cx, cy = scenario.intrinsics
     K = np.array([fx, 0, cx, 0, fy, cy, 0, 0, 1], dtype=float)
     P = np.array([fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0], dtype=float)
     roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
                                                 do_rectify=False)
     return T["sensor_msgs/msg/CameraInfo"](
-        header=header(stamp, "camera_optical"), height=IMAGE_SIZE[1], width=IMAGE_SIZE[0],
+        header=header(stamp, frame_id), height=IMAGE_SIZE[1], width=IMAGE_SIZE[0],
         distortion_model="plumb_bob", d=np.array(scenario.distortion, dtype=float), k=K,
         r=np.eye(3).ravel(), p=P, binning_x=0, binning_y=0, roi=roi)
 
@@ -64,10 +64,11 @@ def write_bag(run: SimulatedRun, path: Path) -> None:
     tag_ids = scenario.tag_ids
     records = [(m.stamp, f"/tags/{tag}/ranges", _range_msg(m))
                for tag, ranges in run.ranges.items() for m in ranges]
-    for stamp, boxes in run.frames:
-        cloud = detections.encode(boxes, header(stamp, "camera_optical"), types)
-        records += [(stamp, "/camera/detections", cloud),
-                    (stamp, "/camera/camera_info", _camera_info(stamp, scenario))]
+    for stamp, boxes, frame_id in run.frames:
+        name = frame_id.removesuffix("_optical")
+        cloud = detections.encode(boxes, header(stamp, frame_id), types)
+        records += [(stamp, f"/{name}/detections", cloud),
+                    (stamp, f"/{name}/camera_info", _camera_info(stamp, scenario, frame_id))]
     records += [(s, "/" + truth_topic(tag, tag_ids), _truth_msg(s, x, y, yaw, scenario.tag_height))
                 for tag, truth in run.truth.items() for s, x, y, yaw in truth]
     records.sort(key=lambda r: r[0])
@@ -76,14 +77,16 @@ def write_bag(run: SimulatedRun, path: Path) -> None:
             bag.add_topic(f"/tags/{tag}/ranges", "sensor_msgs/msg/Range", bagio.SENSOR_DATA)
             bag.add_topic("/" + truth_topic(tag, tag_ids), "geometry_msgs/msg/PoseStamped",
                           bagio.RELIABLE)
-        bag.add_topic("/camera/detections", "sensor_msgs/msg/PointCloud2", bagio.RELIABLE)
-        bag.add_topic("/camera/camera_info", "sensor_msgs/msg/CameraInfo", bagio.SENSOR_DATA)
+        for name, _, _ in scenario.cameras():
+            bag.add_topic(f"/{name}/detections", "sensor_msgs/msg/PointCloud2", bagio.RELIABLE)
+            bag.add_topic(f"/{name}/camera_info", "sensor_msgs/msg/CameraInfo", bagio.SENSOR_DATA)
         for stamp, topic, msg in records:
             bag.write(topic, msg, int(round(stamp * 1e9)))
 
 
 def scenario_params(scenario: Scenario, mode: str = "sequential") -> dict:
     """The fusion params YAML (as a dict) that describes a scenario."""
+    (_, position, orientation), *others = scenario.cameras()
     parameters = {
         "tag_ids": list(scenario.tag_ids),
         "tag_height": scenario.tag_height,
@@ -92,15 +95,24 @@ def scenario_params(scenario: Scenario, mode: str = "sequential") -> dict:
         "anchors": {k: [float(v) for v in xyz] for k, xyz in scenario.anchors.items()},
         "camera": {
             "frame_id": "camera_optical",
-            "position": [float(v) for v in scenario.camera_position],
-            "orientation": [round(float(v), 9) for v in scenario.camera_orientation()],
+            "position": [float(v) for v in position],
+            "orientation": _quaternion(orientation),
             "intrinsics": [float(v) for v in scenario.intrinsics],
             "distortion": [float(v) for v in scenario.distortion],
             "sigma_obj": 0.2,
             "measurement": scenario.camera_measurement,
         },
     }
+    if others:
+        parameters["cameras"] = {
+            name: {"frame_id": f"{name}_optical", "position": [float(v) for v in position],
+                   "orientation": _quaternion(orientation)}
+            for name, position, orientation in others}
     return {NODE_NAME: {"ros__parameters": parameters}}
+
+
+def _quaternion(q: Any) -> list[float]:
+    return [round(float(v), 9) for v in q]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,6 +18,7 @@ import numpy as np
 from people_detector.detections import Box
 
 from .camera import CameraModel, look_at_orientation
+from .params import MAIN_CAMERA
 from .tracker import RangeMeasurement
 
 START_STAMP = 1_700_000_000.0
@@ -107,6 +108,7 @@ class Scenario:
     min_box_height: float = 40.0
     truth_rate: float = 30.0
     camera_measurement: str = "paper"
+    extra_cameras: tuple[tuple[str, tuple[float, float, float], tuple[float, float, float]], ...] = ()
     seed: int = 1
 
     @property
@@ -114,15 +116,19 @@ class Scenario:
         """Ids of the tags carried in the scenario, in the order of the people."""
         return tuple(p.tag_id for p in self.people if p.tag_id)
 
-    def camera(self) -> CameraModel:
-        """The scenario's camera model."""
-        fx, fy, cx, cy = self.intrinsics
-        return CameraModel.from_pose([fx, 0, cx, 0, fy, cy, 0, 0, 1], self.distortion,
-                                     self.camera_position, self.camera_orientation())
+    def cameras(self) -> list[tuple[str, tuple[float, float, float], np.ndarray]]:
+        """(name, position, orientation quaternion x, y, z, w) of each camera, the main one first;
+        a camera's optical frame id is `<name>_optical`."""
+        poses = [(MAIN_CAMERA, self.camera_position, self.camera_target), *self.extra_cameras]
+        return [(name, position, look_at_orientation(position, target))
+                for name, position, target in poses]
 
-    def camera_orientation(self) -> np.ndarray:
-        """Quaternion (x, y, z, w) of the camera optical frame."""
-        return look_at_orientation(self.camera_position, self.camera_target)
+    def camera(self, name: str = "camera") -> CameraModel:
+        """Model of one of the scenario's cameras."""
+        fx, fy, cx, cy = self.intrinsics
+        _, position, orientation = next(c for c in self.cameras() if c[0] == name)
+        return CameraModel.from_pose([fx, 0, cx, 0, fy, cy, 0, 0, 1], self.distortion, position,
+                                     orientation)
 
 
 @dataclass
@@ -131,7 +137,7 @@ class SimulatedRun:
 
     scenario: Scenario
     ranges: dict[str, list[RangeMeasurement]] = field(default_factory=dict)
-    frames: list[tuple[float, list[Box]]] = field(default_factory=list)
+    frames: list[tuple[float, list[Box], str]] = field(default_factory=list)
     truth: dict[str, list[tuple[float, float, float, float]]] = field(default_factory=dict)
 
 
@@ -208,10 +214,21 @@ def car(seed: int = 1) -> Scenario:
                     camera_measurement="pixel", seed=seed)
 
 
+def hallway_two_cameras(seed: int = 1) -> Scenario:
+    """The walk of Fig. 4b seen by the paper's camera and a second one at the far end."""
+    person = _hallway_walker("away")
+    return Scenario(name="hallway_two_cameras", anchors=HALLWAY_ANCHORS,
+                    camera_position=(1.25, -1.0, 1.4), camera_target=(1.25, 20.0, 1.4),
+                    extra_cameras=(("far_camera", (1.25, 21.0, 1.4), (1.25, 0.0, 1.4)),),
+                    people=(person,), duration=person.walk_duration, camera_measurement="pixel",
+                    seed=seed)
+
+
 SCENARIOS = {"hallway_away": lambda seed: hallway("away", seed),
              "hallway_towards": lambda seed: hallway("towards", seed),
              "hallway_tilted": hallway_tilted,
              "hallway_two_people": hallway_two_people,
+             "hallway_two_cameras": hallway_two_cameras,
              "car": car}
 
 
@@ -249,15 +266,16 @@ def _ranges(scenario: Scenario, person: Person, rng: np.random.Generator) -> lis
     return ranges
 
 
-def _frames(scenario: Scenario, rng: np.random.Generator) -> list[tuple[float, list[Box]]]:
-    camera = scenario.camera()
+def _frames(scenario: Scenario, rng: np.random.Generator) -> list[tuple[float, list[Box], str]]:
     frames = []
-    for t in np.arange(0.0, scenario.duration, 1.0 / scenario.camera_rate):
-        boxes = [box for person in scenario.people
-                 if (box := _person_box(scenario, camera, person, t, rng)) is not None]
-        if rng.random() < scenario.false_positive_probability:
-            boxes.append(_clutter_box(rng))
-        frames.append((START_STAMP + t, boxes))
+    for name, _, _ in scenario.cameras():
+        camera = scenario.camera(name)
+        for t in np.arange(0.0, scenario.duration, 1.0 / scenario.camera_rate):
+            boxes = [box for person in scenario.people
+                     if (box := _person_box(scenario, camera, person, t, rng)) is not None]
+            if rng.random() < scenario.false_positive_probability:
+                boxes.append(_clutter_box(rng))
+            frames.append((START_STAMP + t, boxes, f"{name}_optical"))
     return frames
 
 

@@ -45,14 +45,15 @@ class Estimate:
     P: np.ndarray
     camera_used: bool
     box: Box | None = None
+    camera_frame: str | None = None
 
 
 class TagTracker:
-    """EKF of one tag; `camera` None makes it the WSN-only twin."""
+    """EKF of one tag; `cameras` ({optical frame id: model}) empty makes it the WSN-only twin."""
 
-    def __init__(self, config: FusionConfig, camera: CameraModel | None) -> None:
+    def __init__(self, config: FusionConfig, cameras: dict[str, CameraModel] | None) -> None:
         self.config = config
-        self.camera = camera if config.camera is not None else None
+        self.cameras = dict(cameras or {}) if config.camera is not None else {}
         self.anchors = {k: np.asarray(v, dtype=float) for k, v in config.anchors.items()}
         self.counts: Counter[str] = Counter()
         self.range_window: deque[RangeMeasurement] = deque(maxlen=config.window_size)
@@ -67,7 +68,7 @@ class TagTracker:
         self.startup_ranges: list[RangeMeasurement] = []
         self.range_window.clear()
         self.recent_ranges.clear()
-        self.pending_boxes: list[Box] = []
+        self.pending_boxes: tuple[str, list[Box]] | None = None
         self.consecutive_rejections = 0
 
     @property
@@ -100,28 +101,31 @@ class TagTracker:
             return self._paper_cycle(m.stamp)
         return self._sequential_range(m)
 
-    def add_detections(self, stamp: float, boxes: Sequence[Box]) -> Estimate | None:
+    def add_detections(self, stamp: float, boxes: Sequence[Box], frame_id: str) -> Estimate | None:
         """Feed one processed camera frame (possibly empty); returns an estimate if it was used.
 
         With one tag the box used is the usable one nearest the predicted tag (Mahalanobis);
         association.assign_detections shares boxes out among several tags instead.
         """
-        if not self.accepts_frame(stamp, boxes):
+        if not self.accepts_frame(stamp, boxes, frame_id):
             return None
         if self.config.mode == "paper":
-            self.pending_boxes = list(boxes)
+            self.pending_boxes = (frame_id, list(boxes))
             return None
         self.predict_to(stamp)
-        candidates = self.camera_candidates(boxes)
+        candidates = self.camera_candidates(boxes, frame_id)
         if not candidates:
             return None
         distance_squared, _, observation = min(candidates, key=lambda c: c[0])
         return self.apply_camera(observation, distance_squared)
 
-    def accepts_frame(self, stamp: float, boxes: Sequence[Box]) -> bool:
+    def accepts_frame(self, stamp: float, boxes: Sequence[Box], frame_id: str) -> bool:
         """Count the frame; True when it can update this filter (camera, boxes, state, order)."""
         self.counts["detections"] += 1
-        if self.camera is None or not boxes:
+        if not self.cameras or not boxes:
+            return False
+        if frame_id not in self.cameras:
+            self.counts["rejected_detections.unknown_camera"] += 1
             return False
         if not self.initialised:
             self.counts["rejected_detections.before_start"] += 1
@@ -131,12 +135,13 @@ class TagTracker:
             return False
         return True
 
-    def camera_candidates(self, boxes: Sequence[Box]) -> list[tuple[float, int, CameraObservation]]:
-        """(squared Mahalanobis distance, box index, observation) of each usable box."""
+    def camera_candidates(self, boxes: Sequence[Box], frame_id: str
+                          ) -> list[tuple[float, int, CameraObservation]]:
+        """(squared Mahalanobis distance, box index, observation) of each usable box of a camera."""
         candidates = []
         for index, box in enumerate(boxes):
-            observation = observe_box(box, self.x, self.camera, self.config.camera,
-                                      self.config.tag_height)
+            observation = observe_box(box, self.x, self.cameras[frame_id], self.config.camera,
+                                      self.config.tag_height, frame_id)
             if isinstance(observation, str):
                 self.counts[f"rejected_detections.{observation}"] += 1
                 continue
@@ -162,7 +167,7 @@ class TagTracker:
             self.x, self.P = ekf.update(self.x, self.P, observation.innovation, observation.H,
                                         observation.R)
         self.counts["camera_updates"] += 1
-        return self._estimate(True, observation.box)
+        return self._estimate(True, observation)
 
     def _range_problem(self, m: RangeMeasurement) -> str | None:
         if m.anchor_id not in self.anchors:
@@ -248,9 +253,10 @@ class TagTracker:
             rows.append(H[None, :])
             residuals.append([residual])
             noise.append([[self._variance(m) + (n - i)]])
-        candidates = self.camera_candidates(self.pending_boxes)
+        candidates = self.camera_candidates(self.pending_boxes[1], self.pending_boxes[0]) \
+            if self.pending_boxes else []
         observation = min(candidates, key=lambda c: c[0])[2] if candidates else None
-        self.pending_boxes = []
+        self.pending_boxes = None
         if observation is not None:
             rows.append(observation.H)
             residuals.append(observation.innovation)
@@ -258,7 +264,10 @@ class TagTracker:
             self.counts["camera_updates"] += 1
         self.x, self.P = ekf.update(self.x, self.P, np.concatenate(residuals), np.vstack(rows),
                                     block_diag(*noise))
-        return self._estimate(observation is not None, observation and observation.box)
+        return self._estimate(observation is not None, observation)
 
-    def _estimate(self, camera_used: bool, box: Box | None = None) -> Estimate:
-        return Estimate(self.stamp, self.x, self.P, camera_used, box)  # updates replace, never mutate
+    def _estimate(self, camera_used: bool, observation: CameraObservation | None = None
+                  ) -> Estimate:
+        if observation is None:  # updates replace x and P, never mutate them: no copies needed
+            return Estimate(self.stamp, self.x, self.P, camera_used)
+        return Estimate(self.stamp, self.x, self.P, True, observation.box, observation.camera_frame)
