@@ -7,7 +7,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import QosDurability, QosReliability
 
 from wsn_fusion_ros import bag_play, bag_record, bagio
-from wsn_fusion_ros.bag_graph import from_profile, message_class, own_args, to_profile
+from wsn_fusion_ros.bag_graph import from_profile, message_class, to_profile
+from wsn_fusion_ros.cli import strip_ros_args
 from wsn_fusion_ros.bag_plan import (DEFAULT_DEPTH, Pacer, absolute_topic, adapted_qos,
                                      is_recorded_by_all, playback_start_ns, select_topics)
 
@@ -80,8 +81,8 @@ def test_message_class_lookup():
             message_class(bad)
 
 
-def test_own_args_drop_ros_args():
-    assert own_args(["b", "--rate", "2", "--ros-args", "-r", "__node:=p"]) == ["b", "--rate", "2"]
+def test_ros_args_are_dropped_from_own_arguments():
+    assert strip_ros_args(["b", "--rate", "2", "--ros-args", "-r", "__node:=p"]) == ["b", "--rate", "2"]
 
 
 def test_bag_info_and_read_raw(tmp_path):

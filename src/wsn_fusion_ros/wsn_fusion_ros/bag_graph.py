@@ -1,28 +1,14 @@
-"""rclpy side shared by bag_play and bag_record: QoS conversion, message classes, command lines."""
+"""rclpy side shared by bag_play and bag_record: QoS conversion and message classes."""
 from __future__ import annotations
 
-import argparse
 import importlib
-from typing import Any, NoReturn, Sequence
+from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import remove_ros_args
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 
 from .bag_plan import DEFAULT_DEPTH
 from .bagio import qos
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors print one line `prog: error: ...` and exit 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def own_args(argv: Sequence[str]) -> list[str]:
-    """The command-line arguments without any `--ros-args ...` blocks."""
-    return remove_ros_args(["prog", *argv])[1:]
 
 
 def to_profile(recorded: Qos) -> QoSProfile:

@@ -22,7 +22,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from . import bagio, cli
-from .bag_graph import OneLineParser, message_class, own_args, to_profile
+from .bag_graph import message_class, to_profile
 from .bag_plan import CLOCK_TOPIC, Pacer, adapted_qos, playback_start_ns, select_topics
 
 PROG = "bag_play"
@@ -113,9 +113,9 @@ class Player:
         self._clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
 
 
-def build_parser() -> OneLineParser:
+def build_parser() -> cli.OneLineParser:
     """The command line of bag_play."""
-    parser = OneLineParser(prog=PROG, description=(
+    parser = cli.OneLineParser(prog=PROG, description=(
         "Play a rosbag2 bag (MCAP or sqlite3) through DDS: each topic's raw messages with its "
         "recorded type and QoS, paced by the recorded log times, and /clock with the bag time "
         "(for nodes with use_sim_time). ROS arguments go after --ros-args."))
@@ -172,7 +172,7 @@ def play(args: argparse.Namespace, argv: Sequence[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(own_args(argv))
+    args = build_parser().parse_args(cli.strip_ros_args(argv))
     return cli.run(PROG, lambda: play(args, argv))
 
 

@@ -13,11 +13,10 @@ from pathlib import Path
 from typing import Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from . import cli
-from .bag_graph import OneLineParser, from_profile, message_class, own_args, to_profile
+from .bag_graph import from_profile, message_class, to_profile
 from .bag_plan import absolute_topic, adapted_qos, is_recorded_by_all
 from .bagio import BagWriter
 
@@ -79,17 +78,9 @@ class Recorder:
         self.counts[topic] += 1
 
 
-def spin_until_stopped(node: Node) -> None:
-    """Spin until Ctrl-C (SIGINT) or SIGTERM."""
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-
-
-def build_parser() -> OneLineParser:
+def build_parser() -> cli.OneLineParser:
     """The command line of bag_record."""
-    parser = OneLineParser(prog=PROG, description=(
+    parser = cli.OneLineParser(prog=PROG, description=(
         "Record topics into a new rosbag2 bag (MCAP, version 9: Jazzy's `ros2 bag play` reads it) "
         "with raw subscriptions and each topic's offered QoS. Ctrl-C stops and closes the bag. "
         "ROS arguments go after --ros-args."))
@@ -112,7 +103,7 @@ def record(args: argparse.Namespace, argv: Sequence[str]) -> None:
     try:
         with writer:
             recorder = Recorder(node, writer, None if args.all else args.topics)
-            spin_until_stopped(node)
+            cli.spin_until_stopped(node)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -124,7 +115,7 @@ def record(args: argparse.Namespace, argv: Sequence[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(own_args(argv))
+    args = build_parser().parse_args(cli.strip_ros_args(argv))
     return cli.run(PROG, lambda: record(args, argv))
 
 

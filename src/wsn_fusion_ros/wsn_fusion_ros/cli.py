@@ -6,6 +6,10 @@ import sys
 from typing import Callable, Sequence
 
 import yaml
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
 
 from .bagio import BagError
 from .params import ParamError
@@ -39,9 +43,8 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
 
 
 def strip_ros_args(argv: Sequence[str]) -> list[str]:
-    """Command-line arguments without a trailing `--ros-args ...` block."""
-    argv = list(argv)
-    return argv[: argv.index("--ros-args")] if "--ros-args" in argv else argv
+    """The command-line arguments without any `--ros-args ...` blocks (as rcl reads them)."""
+    return remove_ros_args(["prog", *argv])[1:]
 
 
 def params_file_problem(argv: Sequence[str]) -> str | None:
@@ -59,3 +62,11 @@ def params_file_problem(argv: Sequence[str]) -> str | None:
             except (OSError, yaml.YAMLError) as error:
                 return f"--params-file {path}: {str(error).strip().splitlines()[0]}"
     return None
+
+
+def spin_until_stopped(node: Node) -> None:
+    """Spin until Ctrl-C (SIGINT) or SIGTERM; rclpy 7.1 raises ExternalShutdownException too."""
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass

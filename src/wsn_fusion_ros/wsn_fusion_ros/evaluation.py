@@ -21,7 +21,7 @@ from .camera import CameraModel
 from .motion import position, position_covariance
 from .params import FusionConfig
 from .live import LiveFusion
-from .tracker import Estimate, RangeMeasurement, TagTracker
+from .tracker import Estimate, RangeMeasurement
 
 RANGE_TYPE = "sensor_msgs/msg/Range"
 DETECTIONS_TYPE = "sensor_msgs/msg/PointCloud2"

@@ -18,7 +18,6 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, Range
@@ -29,7 +28,7 @@ from people_detector.imaging import ImageRejected, bgr_to_image_fields, draw_box
 
 from . import messages
 from .bagio import stamp_seconds
-from .cli import params_file_problem
+from .cli import params_file_problem, spin_until_stopped
 from .evaluation import camera_models, range_from_msg, ranges_topic
 from .live import LiveFusion, Output
 from .overlay import draw_tag
@@ -278,9 +277,7 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 2
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin_until_stopped(node)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
