@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.linalg import block_diag
 
 from people_detector.detections import Box
 
@@ -263,7 +262,7 @@ class TagTracker:
             noise.append(observation.R)
             self.counts["camera_updates"] += 1
         self.x, self.P = ekf.update(self.x, self.P, np.concatenate(residuals), np.vstack(rows),
-                                    block_diag(*noise))
+                                    _block_diagonal(noise))
         return self._estimate(observation is not None, observation)
 
     def _estimate(self, camera_used: bool, observation: CameraObservation | None = None
@@ -271,3 +270,14 @@ class TagTracker:
         if observation is None:  # updates replace x and P, never mutate them: no copies needed
             return Estimate(self.stamp, self.x, self.P, camera_used)
         return Estimate(self.stamp, self.x, self.P, True, observation.box, observation.camera_frame)
+
+
+def _block_diagonal(blocks: list) -> np.ndarray:
+    """Square blocks on the diagonal (scipy's block_diag costs ten times more at this size)."""
+    sizes = [len(block) for block in blocks]
+    R = np.zeros((sum(sizes), sum(sizes)))
+    start = 0
+    for block, size in zip(blocks, sizes):
+        R[start:start + size, start:start + size] = block
+        start += size
+    return R
