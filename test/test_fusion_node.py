@@ -174,3 +174,34 @@ def test_debug_image_shows_the_projected_tag(graph):
     patch = pixels[int(v) - 3:int(v) + 4, int(u) - 3:int(u) + 4]
     assert patch[..., 2].max() == 255 and patch[..., 0].max() == 0  # red dot at the tag
     assert fusion.counts["rejected_images.size_mismatch"] == 1
+
+
+def test_sim_time_follows_clock_and_several_tags_publish_under_their_ids(graph):
+    from rosgraph_msgs.msg import Clock
+
+    executor, fusion, peer = graph("-p", "use_sim_time:=true", "-p", "tag_ids:=[tag_1, tag_2]",
+                                   "-p", "diagnostics_period:=0.2", "-p", "reorder_window:=0.0",
+                                   "-p", "start_ranges:=5")
+    clock = peer.create_publisher(Clock, "/clock", 10)
+    diagnostics = collect(peer, "diagnostics", DiagnosticArray, 10)
+    poses = {tag: collect(peer, f"tags/{tag}/fused_pose", PoseWithCovarianceStamped)
+             for tag in ("tag_1", "tag_2")}
+    ranges = {tag: peer.create_publisher(Range, f"tags/{tag}/ranges", qos_profile_sensor_data)
+              for tag in ("tag_1", "tag_2")}
+    spin_for(executor, 0.5)
+    for k in range(20):
+        clock.publish(Clock(clock=rclpy.time.Time(seconds=4000 + k * 0.05).to_msg()))
+        for tag, position in (("tag_1", [1.0, 5.0, 1.0]), ("tag_2", [2.0, 12.0, 1.0])):
+            name = sorted(fusion.config.anchors)[k % 5]
+            msg = Range(range=float(np.linalg.norm(np.array(position)
+                                                   - np.array(fusion.config.anchors[name]))),
+                        variance=0.01)
+            msg.header.frame_id = name
+            msg.header.stamp = rclpy.time.Time(seconds=4000 + k * 0.05).to_msg()
+            ranges[tag].publish(msg)
+        spin_for(executor, 0.03)
+    spin_for(executor, 0.5)
+    assert 3999 < diagnostics[-1].header.stamp.sec <= 4001  # node clock = /clock, not wall time
+    assert {s.hardware_id for s in diagnostics[-1].status} == {"tag_1", "tag_2"}
+    assert abs(poses["tag_1"][-1].pose.pose.position.y - 5.0) < 0.3
+    assert abs(poses["tag_2"][-1].pose.pose.position.y - 12.0) < 0.3
