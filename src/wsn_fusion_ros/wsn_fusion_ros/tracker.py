@@ -166,7 +166,7 @@ class TagTracker:
             self.x, self.P = ekf.update(self.x, self.P, observation.innovation, observation.H,
                                         observation.R)
         self.counts["camera_updates"] += 1
-        return self._estimate(True, observation)
+        return self._estimate(observation)
 
     def _range_problem(self, m: RangeMeasurement) -> str | None:
         if m.anchor_id not in self.anchors:
@@ -206,7 +206,7 @@ class TagTracker:
         self.range_window.extend(first[-cfg.window_size:])
         self.startup_ranges = []
         self.counts["starts"] += 1
-        return self._estimate(False)
+        return self._estimate()
 
     def predict_to(self, stamp: float) -> None:
         """Predict the state to `stamp` (no-op for a stamp not after the current one)."""
@@ -229,7 +229,7 @@ class TagTracker:
             return self._after_rejection()
         self.consecutive_rejections = 0
         self.x, self.P = updated
-        return self._estimate(False)
+        return self._estimate()
 
     def _after_rejection(self) -> Estimate | None:
         """Too many gated ranges in a row mean the track is lost: start again from the ranges."""
@@ -263,12 +263,12 @@ class TagTracker:
             self.counts["camera_updates"] += 1
         self.x, self.P = ekf.update(self.x, self.P, np.concatenate(residuals), np.vstack(rows),
                                     _block_diagonal(noise))
-        return self._estimate(observation is not None, observation)
+        return self._estimate(observation)
 
-    def _estimate(self, camera_used: bool, observation: CameraObservation | None = None
-                  ) -> Estimate:
-        if observation is None:  # updates replace x and P, never mutate them: no copies needed
-            return Estimate(self.stamp, self.x, self.P, camera_used)
+    def _estimate(self, observation: CameraObservation | None = None) -> Estimate:
+        """The current state (updates replace x and P, never mutate them: no copies needed)."""
+        if observation is None:
+            return Estimate(self.stamp, self.x, self.P, False)
         return Estimate(self.stamp, self.x, self.P, True, observation.box, observation.camera_frame)
 
 
