@@ -66,6 +66,9 @@ def test_replayed_bag_gives_the_offline_estimates(graph, tmp_path):
     poses = collect(peer, "fused_pose", PoseWithCovarianceStamped)
     odometry = collect(peer, "odometry", Odometry)
     wsn = collect(peer, "wsn_pose", PoseWithCovarianceStamped)
+    markers = collect(peer, "anchors", MarkerArray, QoSProfile(
+        depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+        durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
     publishers = {t: peer.create_publisher(cls, t, qos) for t, (cls, qos) in TYPES.items()}
     spin_for(executor, 0.5)
     for message in bagio.read_messages(BAG, topics=TYPES):
@@ -82,6 +85,8 @@ def test_replayed_bag_gives_the_offline_estimates(graph, tmp_path):
     assert np.allclose(live[:, 1:], rows[:, 1:3], atol=1e-5)
     assert np.allclose(live[:, 0], rows[:, 0], atol=1e-6)
     assert len(odometry) == len(poses) and len(wsn) == offline["wsn"]["updates"]
+    ellipses = [m for m in markers[-1].markers if m.ns == "tag_1/covariance"]
+    assert len(ellipses) == 1 and 0 < ellipses[0].scale.y < ellipses[0].scale.x < 2.0
     cov = np.array(poses[-1].pose.covariance).reshape(6, 6)
     assert cov[0, 0] == pytest.approx(rows[-1][5], rel=1e-4)
     assert cov[5, 5] > 1e3  # orientation unknown
@@ -98,6 +103,7 @@ def test_anchors_latched_and_diagnostics_published(graph):
     spin_for(executor, 1.0)
     assert anchors and {m.text for m in anchors[0].markers if m.text} == {
         f"anchor_{i}" for i in range(1, 6)}
+    assert not any(m.ns.endswith("/covariance") for m in anchors[-1].markers)  # no estimate yet
     status = diagnostics[-1].status[0]
     values = {kv.key: kv.value for kv in status.values}
     assert status.hardware_id == "tag_1" and values["initialised"] == "False"
@@ -202,6 +208,8 @@ def test_sim_time_follows_clock_and_several_tags_publish_under_their_ids(graph):
         spin_for(executor, 0.03)
     spin_for(executor, 0.5)
     assert 3999 < diagnostics[-1].header.stamp.sec <= 4001  # node clock = /clock, not wall time
+    values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+    assert "fused_updates_per_s" in values and int(values["published_fused"]) > 0
     assert {s.hardware_id for s in diagnostics[-1].status} == {"tag_1", "tag_2"}
     assert abs(poses["tag_1"][-1].pose.pose.position.y - 5.0) < 0.3
     assert abs(poses["tag_2"][-1].pose.pose.position.y - 12.0) < 0.3

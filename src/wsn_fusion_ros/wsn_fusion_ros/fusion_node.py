@@ -91,6 +91,9 @@ class FusionNode(Node):
         self.create_timer(max(self.settings["reorder_window"] / 2, 0.005), self._flush)
         self.create_timer(self.settings["output_period"], self._watch_ranges)
         self.create_timer(self.settings["diagnostics_period"], self._publish_diagnostics)
+        self.create_timer(self.settings["output_period"], self._publish_markers)
+        self.latest_fused: dict[str, object] = {}
+        self.published_at_last_diagnostics: Counter[str] = Counter()
         self.anchors_pub.publish(messages.anchor_markers(self.config.anchors,
                                                          self.config.world_frame))
 
@@ -186,6 +189,8 @@ class FusionNode(Node):
         frame, height = self.config.world_frame, self.config.tag_height
         sigma_z = self.settings["tag_height_sigma"]
         self.published[which] += 1
+        if which == "fused":
+            self.latest_fused[tag_id] = estimate
         if which == "wsn":
             _publish_if_heard(self.wsn_pub[tag_id],
                               lambda: messages.pose_message(estimate, frame, height, sigma_z))
@@ -209,7 +214,22 @@ class FusionNode(Node):
             self.counts[f"predict_only.{tag_id}"] += 1
             self._publish_estimate(tag_id, "fused", tracker.predicted(tracker.stamp + now - last))
 
+    def _publish_markers(self) -> None:
+        """`anchors`: the anchors and each tag's 2-sigma covariance ellipse, as one latched array
+        (a late subscriber gets the anchors and the latest ellipses)."""
+        if self.anchors_pub.get_subscription_count() == 0:
+            return
+        markers = messages.anchor_markers(self.config.anchors, self.config.world_frame)
+        for index, (tag_id, estimate) in enumerate(sorted(self.latest_fused.items())):
+            markers.markers.append(messages.covariance_ellipse(
+                estimate, self.config.world_frame, tag_id, index, self.config.tag_height))
+        self.anchors_pub.publish(markers)
+
     def _publish_diagnostics(self) -> None:
+        period, before = self.settings["diagnostics_period"], self.published_at_last_diagnostics
+        rates = {f"{which}_updates_per_s": f"{(self.published[which] - before[which]) / period:.1f}"
+                 for which in ("fused", "wsn")}
+        self.published_at_last_diagnostics = Counter(self.published)
         array_msg = DiagnosticArray()
         array_msg.header.stamp = self.get_clock().now().to_msg()
         now = time.monotonic()
@@ -225,7 +245,7 @@ class FusionNode(Node):
                       "seconds_since_detection": "never" if self.last_detection is None
                       else f"{now - self.last_detection:.2f}",
                       "published_fused": self.published["fused"],
-                      "published_wsn": self.published["wsn"]}
+                      "published_wsn": self.published["wsn"], **rates}
             if tracker.initialised:
                 values["sigma_x_m"] = f"{tracker.P[0, 0] ** 0.5:.3f}"
                 values["sigma_y_m"] = f"{tracker.P[2, 2] ** 0.5:.3f}"
