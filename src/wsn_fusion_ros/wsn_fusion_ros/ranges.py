@@ -28,21 +28,35 @@ def range_jacobian(x: np.ndarray, anchor: Sequence[float], tag_height: float) ->
 
 
 def multilaterate(
-    anchors: Sequence[np.ndarray], distances: Sequence[float], tag_height: float
+    anchors: Sequence[np.ndarray], distances: Sequence[float], tag_height: float,
+    outlier_threshold: float = np.inf,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares tag position (x, y) from ranges to >= 3 anchors, and its 2x2 covariance factor.
 
     Returns the position and (J^T J)^-1, which times the range variance is the position covariance.
-    A soft-L1 loss keeps one multipath outlier from dragging the start.
+    A soft-L1 loss damps a multipath outlier; then the range with the largest residual beyond
+    `outlier_threshold` (m) is dropped and the fit repeated, while more than 3 ranges are left.
     """
     anchor_xyz = np.asarray(anchors, dtype=float)
     measured = np.asarray(distances, dtype=float)
+    while True:
+        position, jacobian, residual = _fit(anchor_xyz, measured, tag_height)
+        worst = int(np.argmax(np.abs(residual)))
+        if abs(residual[worst]) <= outlier_threshold or len(measured) <= 3:
+            return position, np.linalg.pinv(jacobian.T @ jacobian)
+        anchor_xyz, measured = np.delete(anchor_xyz, worst, 0), np.delete(measured, worst)
 
+
+def _fit(anchor_xyz: np.ndarray, measured: np.ndarray, tag_height: float
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     def residuals(p: np.ndarray) -> np.ndarray:
         tag = np.array([p[0], p[1], tag_height])
         return np.linalg.norm(anchor_xyz - tag, axis=1) - measured
 
-    start = anchor_xyz[:, :2].mean(axis=0)
-    solution = least_squares(residuals, start, loss="soft_l1", f_scale=0.5)
-    JtJ = solution.jac.T @ solution.jac
-    return solution.x, np.linalg.pinv(JtJ)
+    # several starts (the anchors' centroid and the nearest anchors): with anchors on walls a
+    # single start can settle on the mirror image of the tag behind a wall
+    nearest = anchor_xyz[np.argsort(measured)[:3], :2]
+    starts = [anchor_xyz[:, :2].mean(axis=0), *nearest]
+    solution = min((least_squares(residuals, start, loss="soft_l1", f_scale=0.5)
+                    for start in starts), key=lambda fit: fit.cost)
+    return solution.x, solution.jac, residuals(solution.x)

@@ -183,8 +183,8 @@ class TagTracker:
     def _try_start(self, stamp: float) -> Estimate | None:
         """Start-up: fixed position, or least-squares multilateration over the first ranges.
 
-        Multilateration waits for `start_ranges` ranges from >= 3 anchors and starts with its
-        geometric covariance (J^T J)^-1 sigma^2 plus the configured initial position variance, so
+        Multilateration waits for `start_ranges` ranges from >= 3 anchors, drops ranges more than
+        3 sigma off the fit (multipath), and starts with its geometric covariance (J^T J)^-1 sigma^2 plus the configured initial position variance, so
         a start where the anchors constrain one axis poorly is not over-confident.
         """
         cfg = self.config
@@ -193,10 +193,11 @@ class TagTracker:
             position = np.asarray(cfg.initial_position)
             position_cov = np.eye(2) * cfg.initial_sigma_position**2
         elif len(first) >= cfg.start_ranges and len({m.anchor_id for m in first}) >= 3:
+            variance = max(self._variance(m) for m in first)
             position, geometry = multilaterate([self.anchors[m.anchor_id] for m in first],
-                                               [m.distance for m in first], cfg.tag_height)
-            position_cov = (geometry * max(self._variance(m) for m in first)
-                            + np.eye(2) * cfg.initial_sigma_position**2)
+                                               [m.distance for m in first], cfg.tag_height,
+                                               outlier_threshold=3.0 * math.sqrt(variance))
+            position_cov = geometry * variance + np.eye(2) * cfg.initial_sigma_position**2
         else:
             return None
         self.x = np.array([position[0], 0.0, position[1], 0.0])
