@@ -125,3 +125,14 @@ def test_gate_rejects_5m_outlier_and_keeps_1_sigma_range():
     assert ekf.update_scalar(x, P, 1.0 * sigma, h, r, gate=10.83) is not None
     assert ekf.passes_gate(ekf.scalar_distance_squared(P, h, r, sigma), 10.83)
     assert not ekf.passes_gate(ekf.scalar_distance_squared(P, h, r, 5.0), 10.83)
+
+
+def test_multilateration_start_does_not_take_the_mirror_image_behind_a_wall():
+    from wsn_fusion_ros.simulation import SCENARIOS, simulate
+
+    scenario = SCENARIOS["hallway_away"](3)  # this seed's first ranges fool a single start
+    first = simulate(scenario).ranges["tag_1"][:10]
+    position, _ = multilaterate([np.array(scenario.anchors[m.anchor_id]) for m in first],
+                                [m.distance for m in first], 1.0, outlier_threshold=3 * 0.45)
+    true_x, true_y = scenario.people[0].tag(0.15)
+    assert abs(position[0] - true_x) < 0.6 and abs(position[1] - true_y) < 0.6
