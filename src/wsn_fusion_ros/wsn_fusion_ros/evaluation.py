@@ -169,21 +169,25 @@ def truth_at(truth: Sequence[tuple[float, float, float]], stamps: np.ndarray) ->
 
 
 def metrics(estimates: Sequence[Estimate], truth: Sequence[tuple[float, float, float]]) -> dict:
-    """RMSE per axis and 2-D, mean a-posteriori sigma per axis, mean position NEES (2 dof)."""
+    """RMSE per axis and 2-D, mean a-posteriori sigma per axis, mean position NEES (2 dof).
+
+    With ground truth every figure is taken over the estimates inside its time span (so a
+    recording's predict-only tail after the data ends does not count); without, sigma over all.
+    """
     if not estimates:
         return {k: None for k in ("rmse_x", "rmse_y", "rmse_2d", "sigma_x_mean", "sigma_y_mean",
                                   "nees_mean")} | {"updates": 0}
     stamps = np.array([e.stamp for e in estimates])
     positions = np.array([position(e.x) for e in estimates])
     covariances = np.array([position_covariance(e.P) for e in estimates])
-    result = {"updates": len(estimates),
-              "sigma_x_mean": float(np.sqrt(covariances[:, 0, 0]).mean()),
-              "sigma_y_mean": float(np.sqrt(covariances[:, 1, 1]).mean()),
-              "rmse_x": None, "rmse_y": None, "rmse_2d": None, "nees_mean": None}
     reference = truth_at(truth, stamps)
+    valid = np.ones(len(estimates), bool) if reference is None else ~np.isnan(reference[:, 0])
+    result = {"updates": len(estimates),
+              "sigma_x_mean": float(np.sqrt(covariances[valid, 0, 0]).mean()),
+              "sigma_y_mean": float(np.sqrt(covariances[valid, 1, 1]).mean()),
+              "rmse_x": None, "rmse_y": None, "rmse_2d": None, "nees_mean": None}
     if reference is None:
         return result
-    valid = ~np.isnan(reference[:, 0])
     error = positions[valid] - reference[valid]
     nees = np.einsum("ni,nij,nj->n", error, np.linalg.inv(covariances[valid]), error)
     result.update(rmse_x=_rms(error[:, 0]), rmse_y=_rms(error[:, 1]),

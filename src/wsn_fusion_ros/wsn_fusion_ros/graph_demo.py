@@ -15,6 +15,7 @@ from typing import Iterator
 
 from . import bagio
 from .evaluation import estimates_from_poses, metrics
+from .plots import sigma_plot, trajectory_plot
 
 BIN = Path(sys.executable).parent
 DISCOVERY_SECONDS = 3.0  # new publishers and subscribers find each other within this, busy host
@@ -67,15 +68,21 @@ def play_through_fusion(bag: Path, params: Path, out: Path, rate: float) -> dict
 
 
 def score_recording(recorded: Path) -> dict:
-    """Counts and metrics of a recorded fused_pose / wsn_pose against ground_truth/pose."""
+    """Counts and metrics of a recorded fused_pose / wsn_pose against ground_truth/pose; with
+    ground truth, the trajectory and sigma plots go next to the recording."""
     by_topic: dict[str, list] = {}
     for message in bagio.read_messages(recorded):
         by_topic.setdefault(message.topic, []).append(message.msg)
     truth = [(bagio.stamp_seconds(m.header), m.pose.position.x, m.pose.position.y)
              for m in by_topic.get("/ground_truth/pose", [])]
+    series = {name: estimates_from_poses(by_topic.get(f"/{name}_pose", []))
+              for name in ("wsn", "fused")}
     result = {"counts": {topic: len(msgs) for topic, msgs in sorted(by_topic.items())}}
-    for name in ("fused", "wsn"):
-        result[name] = metrics(estimates_from_poses(by_topic.get(f"/{name}_pose", [])), truth)
+    result |= {name: metrics(estimates, truth) for name, estimates in series.items()}
+    if truth and all(series.values()):
+        title = f"{recorded.parent.name}: recorded from fusion_node"
+        trajectory_plot(recorded.parent / "trajectory.png", series, truth, title)
+        sigma_plot(recorded.parent / "sigma.png", series, title)
     return result
 
 
