@@ -123,8 +123,9 @@ def test_gate_rejects_5m_outlier_and_keeps_1_sigma_range():
     x = np.zeros(4)
     assert ekf.update_scalar(x, P, 5.0, h, r, gate=10.83) is None
     assert ekf.update_scalar(x, P, 1.0 * sigma, h, r, gate=10.83) is not None
-    assert ekf.passes_gate(ekf.scalar_distance_squared(P, h, r, sigma), 10.83)
-    assert not ekf.passes_gate(ekf.scalar_distance_squared(P, h, r, 5.0), 10.83)
+    S = ekf.innovation_covariance(P, h[None, :], np.array([[r]]))
+    assert ekf.passes_gate(ekf.mahalanobis_squared(np.array([sigma]), S), 10.83)
+    assert not ekf.passes_gate(ekf.mahalanobis_squared(np.array([5.0]), S), 10.83)
 
 
 def test_multilateration_start_does_not_take_the_mirror_image_behind_a_wall():

@@ -1,7 +1,6 @@
 """The EKF measurement update (Eq. 3-6), with the Joseph form of Eq. 6 and chi-square gating."""
-from functools import lru_cache
-
 import numpy as np
+from numba import njit
 from scipy.stats import chi2
 
 
@@ -43,31 +42,51 @@ def gate_for_dof(threshold_1dof: float, dof: int) -> float:
     return float(chi2.ppf(chi2.cdf(threshold_1dof, 1), dof))
 
 
-def scalar_distance_squared(P: np.ndarray, h: np.ndarray, r: float, innovation: float) -> float:
-    """Squared Mahalanobis distance y^2 / s of a scalar innovation, s = h P h^T + r (Eq. 3)."""
-    return innovation * innovation / (float(h @ P @ h) + r)
-
-
 def update_scalar(
     x: np.ndarray, P: np.ndarray, innovation: float, h: np.ndarray, r: float, gate: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """`update` for one scalar measurement with row h and variance r; None when gated out.
 
     The innovation covariance is a scalar here, so the gain needs no matrix inverse: the fast path
-    of sequential mode, where every range and camera measurement is a scalar update.
+    of sequential mode, where every range and camera measurement is a scalar update. It runs as a
+    compiled kernel because numpy's per-call overhead dominates 4x4 arithmetic.
     """
-    PHt = P @ h
-    s = float(PHt @ h) + r
+    x_new, P_new, accepted = _joseph_scalar(np.ascontiguousarray(x, dtype=np.float64),
+                                            np.ascontiguousarray(P, dtype=np.float64),
+                                            float(innovation),
+                                            np.ascontiguousarray(h, dtype=np.float64),
+                                            float(r), float(gate))
+    return (x_new, P_new) if accepted else None
+
+
+@njit(cache=True)
+def _joseph_scalar(x, P, innovation, h, r, gate):  # pragma: no cover  (compiled by numba)
+    """Eq. 3-5 and the Joseph form of Eq. 6 for a scalar measurement, written out as loops."""
+    n = x.shape[0]
+    PHt = np.zeros(n)
+    for i in range(n):
+        for j in range(n):
+            PHt[i] += P[i, j] * h[j]
+    s = r
+    for i in range(n):
+        s += h[i] * PHt[i]
     if gate > 0.0 and innovation * innovation > gate * s:
-        return None
+        return x, P, False
     K = PHt / s
-    I_KH = _identity(len(x)) - np.multiply.outer(K, h)
-    P_new = I_KH @ P @ I_KH.T + np.multiply.outer(r * K, K)
-    return x + K * innovation, P_new
-
-
-@lru_cache(maxsize=8)
-def _identity(n: int) -> np.ndarray:
-    identity = np.eye(n)
-    identity.flags.writeable = False
-    return identity
+    I_KH = np.eye(n)
+    for i in range(n):
+        for j in range(n):
+            I_KH[i, j] -= K[i] * h[j]
+    AP = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            for m in range(n):
+                AP[i, j] += I_KH[i, m] * P[m, j]
+    P_new = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            value = r * K[i] * K[j]
+            for m in range(n):
+                value += AP[i, m] * I_KH[j, m]
+            P_new[i, j] = value
+    return x + K * innovation, P_new, True

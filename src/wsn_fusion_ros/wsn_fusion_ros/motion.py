@@ -1,5 +1,6 @@
 """Constant-velocity motion model of the tag: state x = (s_x, v_x, s_y, v_y), metres and m/s (Eq. 8)."""
 import numpy as np
+from numba import njit
 
 STATE_DIM = 4
 POSITION_INDEX = (0, 2)
@@ -7,17 +8,20 @@ POSITION_INDEX = (0, 2)
 
 def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     """EKF predict, Eq. 2 and 7: x = F x, P = F P F^T + Q."""
-    F = transition_matrix(dt)
-    return F @ x, F @ P @ F.T + process_noise(dt, q)
+    return _predict(np.ascontiguousarray(x, dtype=np.float64),
+                    np.ascontiguousarray(P, dtype=np.float64), float(dt), float(q))
 
 
+@njit(cache=True)
 def transition_matrix(dt: float) -> np.ndarray:
     """F of Eq. 9 for a time step of `dt` seconds."""
     F = np.eye(STATE_DIM)
-    F[0, 1] = F[2, 3] = dt
+    F[0, 1] = dt
+    F[2, 3] = dt
     return F
 
 
+@njit(cache=True)
 def process_noise(dt: float, q: float) -> np.ndarray:
     """Q of Eq. 10: white-acceleration noise of intensity `q` (m^2/s^3) over `dt` seconds, per axis."""
     Q = np.zeros((STATE_DIM, STATE_DIM))
@@ -25,6 +29,12 @@ def process_noise(dt: float, q: float) -> np.ndarray:
     Q[0, 1] = Q[1, 0] = Q[2, 3] = Q[3, 2] = q * dt**2 / 2.0
     Q[1, 1] = Q[3, 3] = q * dt
     return Q
+
+
+@njit(cache=True)
+def _predict(x, P, dt, q):  # compiled: numpy's per-call overhead dominates 4x4 arithmetic
+    F = transition_matrix(dt)
+    return F @ x, F @ P @ F.T + process_noise(dt, q)
 
 
 def position(x: np.ndarray) -> np.ndarray:

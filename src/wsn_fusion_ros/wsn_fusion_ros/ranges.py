@@ -39,24 +39,28 @@ def multilaterate(
     """
     anchor_xyz = np.asarray(anchors, dtype=float)
     measured = np.asarray(distances, dtype=float)
+    # several starts (the anchors' centroid and the three nearest anchors): with anchors on walls
+    # a single start can settle on the mirror image of the tag behind a wall
+    starts = [anchor_xyz[:, :2].mean(axis=0), *anchor_xyz[np.argsort(measured)[:3], :2]]
     while True:
-        position, jacobian, residual = _fit(anchor_xyz, measured, tag_height)
+        position, jacobian, residual = _fit(anchor_xyz, measured, tag_height, starts)
         worst = int(np.argmax(np.abs(residual)))
         if abs(residual[worst]) <= outlier_threshold or len(measured) <= 3:
             return position, np.linalg.pinv(jacobian.T @ jacobian)
         anchor_xyz, measured = np.delete(anchor_xyz, worst, 0), np.delete(measured, worst)
+        starts = [position]
 
 
-def _fit(anchor_xyz: np.ndarray, measured: np.ndarray, tag_height: float
-         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _fit(anchor_xyz: np.ndarray, measured: np.ndarray, tag_height: float,
+         starts: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Best soft-L1 least-squares fit over the starts: position, Jacobian, residuals (m)."""
     def residuals(p: np.ndarray) -> np.ndarray:
-        tag = np.array([p[0], p[1], tag_height])
-        return np.linalg.norm(anchor_xyz - tag, axis=1) - measured
+        return np.linalg.norm(anchor_xyz - np.array([p[0], p[1], tag_height]), axis=1) - measured
 
-    # several starts (the anchors' centroid and the nearest anchors): with anchors on walls a
-    # single start can settle on the mirror image of the tag behind a wall
-    nearest = anchor_xyz[np.argsort(measured)[:3], :2]
-    starts = [anchor_xyz[:, :2].mean(axis=0), *nearest]
-    solution = min((least_squares(residuals, start, loss="soft_l1", f_scale=0.5)
+    def jacobian(p: np.ndarray) -> np.ndarray:
+        offset = np.array([p[0], p[1], tag_height]) - anchor_xyz
+        return offset[:, :2] / np.maximum(np.linalg.norm(offset, axis=1), 1e-9)[:, None]
+
+    solution = min((least_squares(residuals, start, jac=jacobian, loss="soft_l1", f_scale=0.5)
                     for start in starts), key=lambda fit: fit.cost)
     return solution.x, solution.jac, residuals(solution.x)
