@@ -66,8 +66,7 @@ def test_with_intrinsics_replaces_k_and_d_only():
 
 
 def _config(measurement):
-    return CameraConfig(frame_id="cam", position=(0, 0, 0), orientation=(0, 0, 0, 1),
-                        intrinsics=(500, 510, 320, 240), distortion=(0,) * 5, min_score=0.3,
+    return CameraConfig(min_score=0.3,
                         person_height=1.75, height_ratio_max=2.0, measurement=measurement,
                         sigma_obj=0.2, sigma_pixels=8.0, sigma_tag_offset=0.15,
                         box_centre_height=1.0)

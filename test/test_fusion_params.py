@@ -21,7 +21,7 @@ def test_node_name_or_wildcard_section_is_read(tmp_path, key):
     flat = load_params_file(write(tmp_path, {"anchors": ANCHORS, "camera": CAMERA}, key))
     config = build_config(flat)
     assert config.anchors["a2"] == (2.5, 5.0, 2.0)
-    assert config.camera.position == (1.0, -1.0, 1.4)
+    assert config.cameras[0].position == (1.0, -1.0, 1.4)
 
 
 def test_node_section_overrides_wildcard(tmp_path):

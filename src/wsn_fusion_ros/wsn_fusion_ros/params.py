@@ -134,13 +134,8 @@ SPECS = {spec.name: spec for spec in SCHEMA + NODE_SCHEMA}
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """Camera settings of the fusion (pose, fallback intrinsics, measurement model)."""
+    """How detections are used, for every camera (each camera's pose is a CameraSpec)."""
 
-    frame_id: str
-    position: tuple[float, ...]
-    orientation: tuple[float, ...]
-    intrinsics: tuple[float, ...]
-    distortion: tuple[float, ...]
     min_score: float
     person_height: float
     height_ratio_max: float
@@ -149,8 +144,6 @@ class CameraConfig:
     sigma_pixels: float
     sigma_tag_offset: float
     box_centre_height: float
-
-
 
 @dataclass(frozen=True)
 class CameraSpec:
@@ -248,8 +241,9 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
             for name in ("camera.position", "camera.orientation"):
                 if name not in flat:
                     raise ParamError(f"{name}: missing (set camera.enabled: false for ranges only)")
-        camera = CameraConfig(**{f.split(".", 1)[1]: _tuple(values[f]) for f in values
-                                 if f.startswith("camera.") and f != "camera.enabled"})
+        settings = {f.split(".", 1)[1]: values[f] for f in values if f.startswith("camera.")}
+        camera = CameraConfig(**{k: v for k, v in settings.items()
+                                 if k not in CAMERA_POSE_KEYS and k != "enabled"})
     if not values["tag_ids"] or not all(isinstance(t, str) and t for t in values["tag_ids"]):
         raise ParamError("tag_ids: must be a non-empty list of tag id strings")
     plain = {k: _tuple(v) for k, v in values.items() if "." not in k}
