@@ -16,6 +16,7 @@ $(STAMP): $(PACKAGE_FILES)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
 	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PACKAGES),-e $(p))
+	$(PY) -c "from wsn_fusion_ros.tracker import compile_kernels; compile_kernels()"
 	touch $(STAMP)
 
 demo: setup

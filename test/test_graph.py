@@ -14,6 +14,7 @@ from wsn_fusion_ros.graph_demo import DISCOVERY_SECONDS, exe, private_ros_env, p
 ROOT = Path(__file__).resolve().parents[1]
 BAG, PARAMS = ROOT / "bags" / "hallway_towards", ROOT / "bags" / "hallway_towards.yaml"
 LISTENER = Path(__file__).parent / "fixtures" / "vehicle_listener.py"
+FUSION_INPUTS = ("/tags/tag_1/ranges", "/camera/detections", "/camera/camera_info")
 
 
 def rmse_2d(rows, truth):
@@ -34,8 +35,9 @@ def received(tmp_path_factory):
         stack.enter_context(process([exe("python"), str(LISTENER), str(out / "received.json")],
                                     env, out / "listener.log"))
         time.sleep(DISCOVERY_SECONDS)
-        stack.enter_context(process([exe("bag_play"), str(BAG), "--rate", "3", "--delay",
-                                     str(DISCOVERY_SECONDS)], env, out / "play.log")).wait(60)
+        stack.enter_context(process([exe("bag_play"), str(BAG), "--rate", "3", "--topics",
+                                     *FUSION_INPUTS, "--wait-for-subscribers", "--delay", "1"],
+                                    env, out / "play.log")).wait(90)
         time.sleep(1.0)
     return json.loads((out / "received.json").read_text()), out
 

@@ -34,6 +34,7 @@ from .live import LiveFusion, Output
 from .overlay import draw_tag
 from .params import (MAIN_CAMERA, NODE_SCHEMA, SCHEMA, ParamError, ParamSpec, build_config,
                      node_settings)
+from .tracker import compile_kernels
 
 NAME = "fusion_node"
 ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
@@ -78,6 +79,7 @@ class FusionNode(Node):
         flat = declare_parameters(self)
         self.config = build_config(flat)
         self.settings = node_settings(flat)
+        compile_kernels()  # before any subscription exists
         self.cameras = camera_models(self.config, {})
         self.fusion = LiveFusion(self.config, self.cameras, self.settings["reorder_window"],
                                  self.settings["time_jump"])

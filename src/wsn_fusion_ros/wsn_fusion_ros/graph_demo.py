@@ -58,8 +58,8 @@ def play_through_fusion(bag: Path, params: Path, out: Path, rate: float) -> dict
         stack.enter_context(process([exe("bag_record"), "-o", str(recorded), *topics], env,
                                     out / "bag_record.log"))
         time.sleep(DISCOVERY_SECONDS)
-        player = subprocess.run([exe("bag_play"), str(bag), "--rate", str(rate), "--delay",
-                                 str(DISCOVERY_SECONDS)], env=env,
+        player = subprocess.run([exe("bag_play"), str(bag), "--rate", str(rate),
+                                 "--wait-for-subscribers", "--delay", "1"], env=env,
                                 capture_output=True, text=True, timeout=300)
         if player.returncode != 0:
             raise RuntimeError(f"bag_play failed: {player.stderr.strip()}")

@@ -273,6 +273,14 @@ class TagTracker:
         return Estimate(self.stamp, self.x, self.P, True, observation.box, observation.camera_frame)
 
 
+def compile_kernels() -> None:
+    """Have numba compile (or load from its cache) the predict and update kernels now: the first
+    call otherwise stalls for seconds, e.g. while a live node's first measurements queue up."""
+    motion.predict(np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), 0.1, 0.1)
+    ekf.update_scalar(np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), 0.0,
+                      np.ones(motion.STATE_DIM), 1.0)
+
+
 def _block_diagonal(blocks: list) -> np.ndarray:
     """Square blocks on the diagonal (scipy's block_diag costs ten times more at this size)."""
     sizes = [len(block) for block in blocks]
