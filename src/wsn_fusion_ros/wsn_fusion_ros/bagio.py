@@ -5,6 +5,7 @@ offered QoS of each topic recorded; any rosbag2 bag (MCAP or sqlite3) can be rea
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -111,6 +112,13 @@ def read_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iter
             yield BagMessage(connection.topic, connection.msgtype, log_time, msg)
     finally:
         reader.close()
+
+
+def stamp_parts(seconds: float) -> tuple[int, int]:
+    """(sec, nanosec) of a builtin_interfaces/Time at `seconds`; nanosec stays below 10^9."""
+    sec = math.floor(seconds)
+    nanosec = round((seconds - sec) * 1e9)  # subtract first: 1e18 ns would lose precision
+    return (sec + 1, 0) if nanosec >= 1_000_000_000 else (sec, nanosec)
 
 
 def stamp_seconds(header: Any) -> float:

@@ -14,6 +14,7 @@ from nav_msgs.msg import Odometry
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from .bagio import stamp_parts
 from .motion import position_covariance
 from .tracker import Estimate
 
@@ -24,8 +25,7 @@ UNKNOWN_VELOCITY_VARIANCE = 1e6
 def stamp_header(stamp: float, frame_id: str) -> Header:
     """A Header at `stamp` seconds."""
     header = Header(frame_id=frame_id)
-    header.stamp.sec = int(math.floor(stamp))
-    header.stamp.nanosec = min(int(round((stamp - math.floor(stamp)) * 1e9)), 999_999_999)
+    header.stamp.sec, header.stamp.nanosec = stamp_parts(stamp)
     return header
 
 

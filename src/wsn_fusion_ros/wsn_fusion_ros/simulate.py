@@ -20,10 +20,9 @@ PROG = "simulate"
 
 def header(stamp: float, frame_id: str) -> Any:
     """A rosbags std_msgs/Header."""
-    sec = int(stamp)
+    sec, nanosec = bagio.stamp_parts(stamp)
     return T["std_msgs/msg/Header"](
-        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((stamp - sec) * 1e9))),
-        frame_id=frame_id)
+        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=frame_id)
 
 
 def _range_msg(m: Any) -> Any:
