@@ -1,19 +1,40 @@
-"""The EKF measurement update (Eq. 3-6), with the Joseph form of Eq. 6 and chi-square gating."""
+"""The EKF measurement update (Eq. 3-6), with the Joseph form of Eq. 6 and chi-square gating.
+
+The update functions are compiled with numba and take float64 arrays: for 4x4 matrices the
+per-call overhead of numpy (and of BLAS) costs more than the arithmetic, so the products are
+written as loops.
+"""
 import numpy as np
 from numba import njit
 from scipy.stats import chi2
 
 
+@njit(cache=True)
+def _matmul(A, B):  # pragma: no cover  (compiled by numba)
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[i, k]
+            for j in range(B.shape[1]):
+                out[i, j] += a * B[k, j]
+    return out
+
+
+@njit(cache=True)
 def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
     """S = H P H^T + R (Eq. 3)."""
-    return H @ P @ H.T + R
+    return _matmul(_matmul(H, P), H.T) + R
 
 
+@njit(cache=True)
 def mahalanobis_squared(innovation: np.ndarray, S: np.ndarray) -> float:
     """Squared Mahalanobis distance y^T S^-1 y of an innovation y, chi-square distributed."""
-    return float(innovation @ np.linalg.solve(S, innovation))
+    if innovation.shape[0] == 1:
+        return innovation[0] * innovation[0] / S[0, 0]
+    return innovation @ np.linalg.solve(S, innovation)
 
 
+@njit(cache=True)
 def update(
     x: np.ndarray, P: np.ndarray, innovation: np.ndarray, H: np.ndarray, R: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -22,24 +43,15 @@ def update(
     The Joseph form (I - K H) P (I - K H)^T + K R K^T equals Eq. 6 for the optimal gain but stays
     symmetric positive definite under rounding, which matters over long runs.
     """
-    S = innovation_covariance(P, H, R)
-    K = np.linalg.solve(S, H @ P).T
-    I_KH = np.eye(len(x)) - K @ H
-    P_new = I_KH @ P @ I_KH.T + K @ R @ K.T
-    return x + K @ innovation, 0.5 * (P_new + P_new.T)
-
-
-def passes_gate(distance_squared: float, threshold: float) -> bool:
-    """Chi-square gate on a squared Mahalanobis distance; a threshold <= 0 disables gating."""
-    return threshold <= 0.0 or distance_squared <= threshold
-
-
-def gate_for_dof(threshold_1dof: float, dof: int) -> float:
-    """The chi-square threshold with `dof` degrees of freedom and the tail probability that
-    `threshold_1dof` has with one (0 stays 0: gating off)."""
-    if threshold_1dof <= 0.0 or dof == 1:
-        return threshold_1dof
-    return float(chi2.ppf(chi2.cdf(threshold_1dof, 1), dof))
+    PHt = _matmul(P, H.T)
+    K = np.linalg.solve(_matmul(H, PHt) + R, np.ascontiguousarray(PHt.T)).T
+    I_KH = np.eye(x.shape[0]) - _matmul(K, H)
+    P_new = _matmul(_matmul(I_KH, P), I_KH.T) + _matmul(_matmul(K, R), K.T)
+    x_new = x.copy()
+    for i in range(x.shape[0]):
+        for j in range(innovation.shape[0]):
+            x_new[i] += K[i, j] * innovation[j]
+    return x_new, 0.5 * (P_new + P_new.T)
 
 
 def update_scalar(
@@ -48,20 +60,20 @@ def update_scalar(
     """`update` for one scalar measurement with row h and variance r; None when gated out.
 
     The innovation covariance is a scalar here, so the gain needs no matrix inverse: the fast path
-    of sequential mode, where every range and camera measurement is a scalar update. It runs as a
-    compiled kernel because numpy's per-call overhead dominates 4x4 arithmetic.
+    of sequential mode, where every range and camera measurement is a scalar update.
     """
-    x_new, P_new, accepted = _joseph_scalar(np.ascontiguousarray(x, dtype=np.float64),
-                                            np.ascontiguousarray(P, dtype=np.float64),
-                                            float(innovation),
-                                            np.ascontiguousarray(h, dtype=np.float64),
-                                            float(r), float(gate))
+    x_new, P_new, accepted = joseph_scalar(np.ascontiguousarray(x, dtype=np.float64),
+                                           np.ascontiguousarray(P, dtype=np.float64),
+                                           float(innovation),
+                                           np.ascontiguousarray(h, dtype=np.float64),
+                                           float(r), float(gate))
     return (x_new, P_new) if accepted else None
 
 
 @njit(cache=True)
-def _joseph_scalar(x, P, innovation, h, r, gate):  # pragma: no cover  (compiled by numba)
-    """Eq. 3-5 and the Joseph form of Eq. 6 for a scalar measurement, written out as loops."""
+def joseph_scalar(x, P, innovation, h, r, gate):  # pragma: no cover  (compiled by numba)
+    """The kernel of `update_scalar` for compiled callers: (x, P, accepted), the gate applied to
+    innovation^2 / s (Eq. 3-5 and the Joseph form of Eq. 6, written out as loops)."""
     n = x.shape[0]
     PHt = np.zeros(n)
     for i in range(n):
@@ -90,3 +102,16 @@ def _joseph_scalar(x, P, innovation, h, r, gate):  # pragma: no cover  (compiled
                 value += AP[i, m] * I_KH[j, m]
             P_new[i, j] = value
     return x + K * innovation, P_new, True
+
+
+def passes_gate(distance_squared: float, threshold: float) -> bool:
+    """Chi-square gate on a squared Mahalanobis distance; a threshold <= 0 disables gating."""
+    return threshold <= 0.0 or distance_squared <= threshold
+
+
+def gate_for_dof(threshold_1dof: float, dof: int) -> float:
+    """The chi-square threshold with `dof` degrees of freedom and the tail probability that
+    `threshold_1dof` has with one (0 stays 0: gating off)."""
+    if threshold_1dof <= 0.0 or dof == 1:
+        return threshold_1dof
+    return float(chi2.ppf(chi2.cdf(threshold_1dof, 1), dof))

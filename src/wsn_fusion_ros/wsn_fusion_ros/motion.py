@@ -6,12 +6,6 @@ STATE_DIM = 4
 POSITION_INDEX = (0, 2)
 
 
-def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
-    """EKF predict, Eq. 2 and 7: x = F x, P = F P F^T + Q."""
-    return _predict(np.ascontiguousarray(x, dtype=np.float64),
-                    np.ascontiguousarray(P, dtype=np.float64), float(dt), float(q))
-
-
 @njit(cache=True)
 def transition_matrix(dt: float) -> np.ndarray:
     """F of Eq. 9 for a time step of `dt` seconds."""
@@ -32,7 +26,9 @@ def process_noise(dt: float, q: float) -> np.ndarray:
 
 
 @njit(cache=True)
-def _predict(x, P, dt, q):  # compiled: numpy's per-call overhead dominates 4x4 arithmetic
+def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """EKF predict, Eq. 2 and 7: x = F x, P = F P F^T + Q (float arrays; compiled, as numpy's
+    per-call overhead dominates 4x4 arithmetic)."""
     F = transition_matrix(dt)
     return F @ x, F @ P @ F.T + process_noise(dt, q)
 

@@ -1,11 +1,19 @@
 """Range measurement model to an anchor (Eq. 12-13, with the anchor-tag height difference)."""
-import math
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
+from numba import njit
+from scipy.ndimage import minimum_filter
 from scipy.optimize import least_squares
 
 from .motion import STATE_DIM
+
+# soft-L1 scale (m) of the start-up fit: ranges off by more are damped as multipath
+SOFT_L1_SCALE = 0.5
+# cells per axis of the cost grid that picks the fit's starts
+START_GRID_CELLS = 48
+START_GRID_MARGIN = 1.0
 
 
 def tag_point(x: np.ndarray, tag_height: float) -> np.ndarray:
@@ -13,11 +21,13 @@ def tag_point(x: np.ndarray, tag_height: float) -> np.ndarray:
     return np.array([x[0], x[2], tag_height])
 
 
+@njit(cache=True)
 def predicted_range(x: np.ndarray, anchor: Sequence[float], tag_height: float) -> float:
     """h(x) of Eq. 12: distance from the tag (s_x, s_y, tag_height) to the anchor (X, Y, Z), m."""
-    return math.sqrt((x[0] - anchor[0]) ** 2 + (x[2] - anchor[1]) ** 2 + (tag_height - anchor[2]) ** 2)
+    return np.sqrt((x[0] - anchor[0]) ** 2 + (x[2] - anchor[1]) ** 2 + (tag_height - anchor[2]) ** 2)
 
 
+@njit(cache=True)
 def range_jacobian(x: np.ndarray, anchor: Sequence[float], tag_height: float) -> np.ndarray:
     """H_i of Eq. 13 as a 4-vector; the height difference enters only through the distance."""
     distance = max(predicted_range(x, anchor, tag_height), 1e-9)
@@ -36,12 +46,19 @@ def multilaterate(
     Returns the position and (J^T J)^-1, which times the range variance is the position covariance.
     A soft-L1 loss damps a multipath outlier; then the range with the largest residual beyond
     `outlier_threshold` (m) is dropped and the fit repeated, while more than 3 ranges are left.
+    Results are memoised: a tag's fused and WSN-only filters start from the same ranges.
     """
-    anchor_xyz = np.asarray(anchors, dtype=float)
-    measured = np.asarray(distances, dtype=float)
-    # several starts (the anchors' centroid and the three nearest anchors): with anchors on walls
-    # a single start can settle on the mirror image of the tag behind a wall
-    starts = [anchor_xyz[:, :2].mean(axis=0), *anchor_xyz[np.argsort(measured)[:3], :2]]
+    position, geometry = _multilaterate(tuple(map(tuple, np.asarray(anchors, dtype=float))),
+                                        tuple(map(float, distances)), float(tag_height),
+                                        float(outlier_threshold))
+    return position.copy(), geometry.copy()
+
+
+@lru_cache(maxsize=16)
+def _multilaterate(anchors: tuple, distances: tuple, tag_height: float, outlier_threshold: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    anchor_xyz, measured = np.array(anchors), np.array(distances)
+    starts = _grid_starts(anchor_xyz, measured, tag_height)
     while True:
         position, jacobian, residual = _fit(anchor_xyz, measured, tag_height, starts)
         worst = int(np.argmax(np.abs(residual)))
@@ -49,6 +66,34 @@ def multilaterate(
             return position, np.linalg.pinv(jacobian.T @ jacobian)
         anchor_xyz, measured = np.delete(anchor_xyz, worst, 0), np.delete(measured, worst)
         starts = [position]
+
+
+multilaterate.cache_clear = _multilaterate.cache_clear
+
+
+def _grid_starts(anchor_xyz: np.ndarray, measured: np.ndarray, tag_height: float, count: int = 2
+                 ) -> list[np.ndarray]:
+    """The `count` lowest local minima of the soft-L1 cost on a grid, as starts of the fit.
+
+    With anchors on walls the cost has a second minimum at the tag's mirror image behind a wall;
+    a start in each basin lets the fit compare both. The grid spans the box every range allows
+    (anchor +- horizontal radius, widened by a margin), or their union if the ranges disagree.
+    """
+    height = tag_height - anchor_xyz[:, 2]
+    radius = np.sqrt(np.maximum(measured**2 - height**2, 0.0))[:, None]
+    low = np.max(anchor_xyz[:, :2] - radius, axis=0) - START_GRID_MARGIN
+    high = np.min(anchor_xyz[:, :2] + radius, axis=0) + START_GRID_MARGIN
+    disagree = low > high
+    low = np.where(disagree, np.min(anchor_xyz[:, :2] - radius, axis=0), low)
+    high = np.where(disagree, np.max(anchor_xyz[:, :2] + radius, axis=0), high)
+    gx, gy = np.meshgrid(np.linspace(low[0], high[0], START_GRID_CELLS),
+                         np.linspace(low[1], high[1], START_GRID_CELLS), indexing="ij")
+    predicted = np.sqrt((gx[..., None] - anchor_xyz[:, 0]) ** 2
+                        + (gy[..., None] - anchor_xyz[:, 1]) ** 2 + height**2)
+    cost = np.sum(np.sqrt(1.0 + ((predicted - measured) / SOFT_L1_SCALE) ** 2), axis=-1)
+    minima = np.flatnonzero(cost == minimum_filter(cost, size=3, mode="nearest"))
+    best = minima[np.argsort(cost.ravel()[minima])[:count]]
+    return [np.array([gx.flat[i], gy.flat[i]]) for i in best]
 
 
 def _fit(anchor_xyz: np.ndarray, measured: np.ndarray, tag_height: float,
@@ -61,6 +106,7 @@ def _fit(anchor_xyz: np.ndarray, measured: np.ndarray, tag_height: float,
         offset = np.array([p[0], p[1], tag_height]) - anchor_xyz
         return offset[:, :2] / np.maximum(np.linalg.norm(offset, axis=1), 1e-9)[:, None]
 
-    solution = min((least_squares(residuals, start, jac=jacobian, loss="soft_l1", f_scale=0.5)
-                    for start in starts), key=lambda fit: fit.cost)
+    solution = min((least_squares(residuals, start, jac=jacobian, loss="soft_l1",
+                                  f_scale=SOFT_L1_SCALE) for start in starts),
+                   key=lambda fit: fit.cost)
     return solution.x, solution.jac, residuals(solution.x)

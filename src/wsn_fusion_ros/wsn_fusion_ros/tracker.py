@@ -1,6 +1,6 @@
 """The tag tracker: the loop of Fig. 3 over time-ordered ranges and detections, for one tag.
 
-Two modes share one predict (motion.predict) and one update (ekf.update):
+Two modes share one predict (motion.predict) and one update (ekf.update, scalar: ekf.joseph_scalar):
 - `paper`: every incoming range starts a cycle that uses the n latest ranges with
   R = diag(sigma_i^2 + w_i), w_i = n - i (Eq. 11, 22), plus the newest detection if one arrived.
 - `sequential`: each range and each detection is used once, at its own stamp, as a scalar update
@@ -12,9 +12,10 @@ from __future__ import annotations
 import math
 from collections import Counter, deque
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
+from numba import njit
 
 from people_detector.detections import Box
 
@@ -35,9 +36,8 @@ class RangeMeasurement:
     variance: float
 
 
-@dataclass(frozen=True)
-class Estimate:
-    """A-posteriori state after one filter update."""
+class Estimate(NamedTuple):
+    """A-posteriori state after one filter update (a tuple: one is made per measurement)."""
 
     stamp: float
     x: np.ndarray
@@ -94,10 +94,10 @@ class TagTracker:
         if not self.initialised:
             self.startup_ranges.append(m)
             return self._try_start(m.stamp)
-        self.predict_to(m.stamp)
         if self.config.mode == "paper":
+            self.predict_to(m.stamp)
             self.range_window.append(m)
-            return self._paper_cycle(m.stamp)
+            return self._paper_cycle()
         return self._sequential_range(m)
 
     def add_detections(self, stamp: float, boxes: Sequence[Box], frame_id: str) -> Estimate | None:
@@ -144,8 +144,8 @@ class TagTracker:
             if isinstance(observation, str):
                 self.counts[f"rejected_detections.{observation}"] += 1
                 continue
-            S = ekf.innovation_covariance(self.P, observation.H, observation.R)
-            d2 = ekf.mahalanobis_squared(observation.innovation, S)
+            d2 = ekf.mahalanobis_squared(
+                observation.innovation, ekf.innovation_covariance(self.P, observation.H, observation.R))
             candidates.append((d2, index, observation))
         return candidates
 
@@ -216,20 +216,16 @@ class TagTracker:
             self.x, self.P = motion.predict(self.x, self.P, dt, self.config.process_noise_q)
             self.stamp = stamp
 
-    def _range_row(self, m: RangeMeasurement) -> tuple[np.ndarray, float]:
-        anchor = self.anchors[m.anchor_id]
-        H = range_jacobian(self.x, anchor, self.config.tag_height)
-        return H, m.distance - predicted_range(self.x, anchor, self.config.tag_height)
-
     def _sequential_range(self, m: RangeMeasurement) -> Estimate | None:
-        h, residual = self._range_row(m)
-        updated = ekf.update_scalar(self.x, self.P, residual, h, self._variance(m),
-                                    self.config.gate_range_chi2)
-        if updated is None:
+        cfg = self.config
+        self.x, self.P, accepted = _range_step(
+            self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.anchors[m.anchor_id],
+            m.distance, self._variance(m), cfg.tag_height, cfg.gate_range_chi2)
+        self.stamp = m.stamp
+        if not accepted:
             self.counts["rejected_ranges.gated"] += 1
             return self._after_rejection()
         self.consecutive_rejections = 0
-        self.x, self.P = updated
         return self._estimate()
 
     def _after_rejection(self) -> Estimate | None:
@@ -244,26 +240,24 @@ class TagTracker:
             return self._try_start(recent[-1].stamp)
         return None
 
-    def _paper_cycle(self, stamp: float) -> Estimate:
+    def _paper_cycle(self) -> Estimate:
         """One cycle of Fig. 3: n latest ranges (Eq. 11, 22) and, if found, the object (Eq. 20-21)."""
-        n = len(self.range_window)
-        rows, residuals, noise = [], [], []
-        for i, m in enumerate(self.range_window, start=1):
-            H, residual = self._range_row(m)
-            rows.append(H[None, :])
-            residuals.append([residual])
-            noise.append([[self._variance(m) + (n - i)]])
+        window = self.range_window
+        n = len(window)
+        anchors = np.array([self.anchors[m.anchor_id] for m in window])
+        distances = np.array([m.distance for m in window])
+        noise = np.array([self._variance(m) + (n - i) for i, m in enumerate(window, start=1)])
         candidates = self.camera_candidates(self.pending_boxes[1], self.pending_boxes[0]) \
             if self.pending_boxes else []
         observation = min(candidates, key=lambda c: c[0])[2] if candidates else None
         self.pending_boxes = None
-        if observation is not None:
-            rows.append(observation.H)
-            residuals.append(observation.innovation)
-            noise.append(observation.R)
+        if observation is None:
+            camera = NO_CAMERA_ROWS
+        else:
+            camera = (observation.innovation, observation.H, observation.R)
             self.counts["camera_updates"] += 1
-        self.x, self.P = ekf.update(self.x, self.P, np.concatenate(residuals), np.vstack(rows),
-                                    _block_diagonal(noise))
+        self.x, self.P = _window_update(self.x, self.P, anchors, distances, noise,
+                                        self.config.tag_height, *camera)
         return self._estimate(observation)
 
     def _estimate(self, observation: CameraObservation | None = None) -> Estimate:
@@ -273,20 +267,44 @@ class TagTracker:
         return Estimate(self.stamp, self.x, self.P, True, observation.box, observation.camera_frame)
 
 
+NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0)))
+
+
+@njit(cache=True)
+def _range_step(x, P, dt, q, anchor, distance, variance, tag_height, gate):  # pragma: no cover
+    """Sequential mode for one range, compiled as one kernel: predict to its stamp (Eq. 7),
+    linearise the range model there (Eq. 12-13), gated scalar update; (x, P, accepted)."""
+    x, P = motion.predict(x, P, dt, q)
+    residual = distance - predicted_range(x, anchor, tag_height)
+    return ekf.joseph_scalar(x, P, residual, range_jacobian(x, anchor, tag_height), variance, gate)
+
+
+@njit(cache=True)
+def _window_update(x, P, anchors, distances, noise, tag_height, camera_innovation, camera_H,
+                   camera_R):  # pragma: no cover
+    """Paper mode's batch update: the window's range rows (Eq. 12-13) with R = diag(noise)
+    (Eq. 11, 22), stacked over the camera rows and their block of R (Eq. 20-21)."""
+    n, k = distances.shape[0], camera_innovation.shape[0]
+    innovation, H, R = np.empty(n + k), np.zeros((n + k, x.shape[0])), np.zeros((n + k, n + k))
+    for i in range(n):
+        innovation[i] = distances[i] - predicted_range(x, anchors[i], tag_height)
+        H[i] = range_jacobian(x, anchors[i], tag_height)
+        R[i, i] = noise[i]
+    innovation[n:] = camera_innovation
+    H[n:] = camera_H
+    R[n:, n:] = camera_R
+    return ekf.update(x, P, innovation, H, R)
+
+
 def compile_kernels() -> None:
     """Have numba compile (or load from its cache) the predict and update kernels now: the first
     call otherwise stalls for seconds, e.g. while a live node's first measurements queue up."""
-    motion.predict(np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), 0.1, 0.1)
-    ekf.update_scalar(np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), 0.0,
-                      np.ones(motion.STATE_DIM), 1.0)
-
-
-def _block_diagonal(blocks: list) -> np.ndarray:
-    """Square blocks on the diagonal (scipy's block_diag costs ten times more at this size)."""
-    sizes = [len(block) for block in blocks]
-    R = np.zeros((sum(sizes), sum(sizes)))
-    start = 0
-    for block, size in zip(blocks, sizes):
-        R[start:start + size, start:start + size] = block
-        start += size
-    return R
+    x, P, anchor = np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), np.ones(3)
+    motion.predict(x, P, 0.1, 0.1)
+    ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
+    _range_step(x, P, 0.1, 0.1, anchor, 1.0, 1.0, 1.0, 0.0)
+    for rows in (NO_CAMERA_ROWS, (np.zeros(1), np.ones((1, 4)), np.eye(1)),
+                 (np.zeros(2), np.ones((2, 4)), np.eye(2))):
+        _window_update(x, P, np.ones((2, 3)), np.ones(2), np.ones(2), 1.0, *rows)
+        if len(rows[0]):
+            ekf.mahalanobis_squared(rows[0], ekf.innovation_covariance(P, rows[1], rows[2]))
