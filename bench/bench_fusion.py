@@ -18,7 +18,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from wsn_fusion_ros import ekf
 from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
 from wsn_fusion_ros.params import build_config, load_params_file
-from wsn_fusion_ros.ranges import predicted_range, range_jacobian
+from wsn_fusion_ros.ranges import multilaterate, predicted_range, range_jacobian
 
 ROOT = Path(__file__).resolve().parents[1]
 ANCHOR = (0.0, 2.0, 2.2)
@@ -65,6 +65,7 @@ def core_seconds(bag: Path, params: Path, mode: str) -> tuple[float, float, floa
         data = load_bag(bag, config.tag_ids)
         ranges = data.ranges[config.tag_ids[0]]
         read_s = min(read_s, time.perf_counter() - start)
+        multilaterate.cache_clear()  # each repeat starts both filters from scratch
         start = time.perf_counter()
         run_fusion(config, camera_models(config, data.camera_infos), data)
         filters_s = min(filters_s, time.perf_counter() - start)

@@ -137,3 +137,40 @@ def test_multilateration_start_does_not_take_the_mirror_image_behind_a_wall():
                                 [m.distance for m in first], 1.0, outlier_threshold=3 * 0.45)
     true_x, true_y = scenario.people[0].tag(0.15)
     assert abs(position[0] - true_x) < 0.6 and abs(position[1] - true_y) < 0.6
+
+
+def test_window_update_is_the_batch_update_of_the_n_latest_ranges_weighted_by_age():
+    from wsn_fusion_ros.tracker import NO_CAMERA_ROWS, RangeWindow, _window_update
+
+    rng = np.random.default_rng(5)
+    anchors = rng.uniform([0, 0, 2], [2.5, 20, 2.5], size=(8, 3))
+    distances, variances = rng.uniform(1, 10, 8), rng.uniform(0.05, 0.5, 8)
+    window = RangeWindow(3)
+    for anchor, distance, variance in zip(anchors, distances, variances):
+        window.append(anchor, distance, variance)  # wraps around the ring twice
+    assert len(window) == 3
+    x, P = np.array([1.0, 0.3, 6.0, -0.2]), _random_spd(rng)
+    latest = slice(5, 8)
+    H = np.array([range_jacobian(x, a, 1.0) for a in anchors[latest]])
+    y = distances[latest] - [predicted_range(x, a, 1.0) for a in anchors[latest]]
+    R = np.diag(variances[latest] + [2.0, 1.0, 0.0])  # w_i = n - i, oldest first (Eq. 11)
+    expected = ekf.update(x, P, y, H, R)
+    ours = _window_update(x, P, 0.0, 0.5, *window.ring(), 1.0, *NO_CAMERA_ROWS)
+    assert np.allclose(ours[0], expected[0], atol=1e-12) and np.allclose(ours[1], expected[1])
+
+    camera_y, camera_H, camera_R = np.array([0.4]), np.array([[1.0, 0, 0, 0]]), np.array([[0.04]])
+    expected = ekf.update(x, P, np.append(y, camera_y), np.vstack([H, camera_H]),
+                          np.diag(np.append(np.diag(R), 0.04)))
+    ours = _window_update(x, P, 0.0, 0.5, *window.ring(), 1.0, camera_y, camera_H, camera_R)
+    assert np.allclose(ours[0], expected[0], atol=1e-12) and np.allclose(ours[1], expected[1])
+
+
+def test_multilateration_results_are_shared_but_not_aliased():
+    anchors = [np.array(a) for a in ([0, 0, 2.2], [2.5, 4, 2.2], [0, 8, 2.2], [2.5, 12, 2.2])]
+    distances = [np.linalg.norm(np.array([1.1, 5.3, 1.0]) - a) for a in anchors]
+    multilaterate.cache_clear()
+    first, _ = multilaterate(anchors, distances, 1.0)
+    first[:] = 99.0
+    second, _ = multilaterate(anchors, distances, 1.0)
+    assert multilaterate.cache_info().hits == 1
+    assert np.allclose(second, [1.1, 5.3], atol=1e-6)

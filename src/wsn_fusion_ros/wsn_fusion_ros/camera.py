@@ -13,6 +13,7 @@ from typing import Sequence
 
 import cv2
 import numpy as np
+from numba import njit
 from scipy.spatial.transform import Rotation
 
 # OpenCV's default 5 iterations leave pixels of error near the corners of strongly distorted lenses.
@@ -75,11 +76,15 @@ class CameraModel:
         AR = self._AR
         return np.linalg.solve(AR.T @ AR, AR.T), self.K @ self.t
 
+    @cached_property
+    def has_distortion(self) -> bool:
+        """True when D has a non-zero coefficient."""
+        return bool(np.any(self.D))
+
     def project(self, point_world: np.ndarray) -> tuple[np.ndarray, float]:
         """Eq. 14: lambda p_C = A [R|t] p_W; returns the pixel (u, v) and lambda (depth, m)."""
-        homogeneous = self._AR @ np.asarray(point_world, dtype=float) + self._back_projection[1]
-        lam = float(homogeneous[2])
-        return homogeneous[:2] / lam, lam
+        return _project(self._AR, self._back_projection[1],
+                        np.asarray(point_world, dtype=np.float64))
 
     def back_project(self, pixel: Sequence[float], lam: float) -> np.ndarray:
         """Eq. 17-18: the world point seen at `pixel` with homogeneous scale `lam`.
@@ -87,7 +92,7 @@ class CameraModel:
         Solves (A R) p_W = lambda p_C - A t by the normal equation of Eq. 18.
         """
         normal_inverse, At = self._back_projection
-        return normal_inverse @ (lam * np.array([pixel[0], pixel[1], 1.0]) - At)
+        return _back_project(normal_inverse, At, float(pixel[0]), float(pixel[1]), float(lam))
 
     def projection_jacobian(self, point_world: np.ndarray) -> np.ndarray:
         """2x3 Jacobian d(u, v)/d p_W of the projection at a world point."""
@@ -104,7 +109,7 @@ class CameraModel:
 
     def undistort(self, pixel: Sequence[float]) -> np.ndarray:
         """Pixel with lens distortion D removed, in the same (ideal pinhole) pixel coordinates."""
-        if not np.any(self.D):
+        if not self.has_distortion:
             return np.asarray(pixel, dtype=float)
         points = np.asarray(pixel, dtype=np.float64).reshape(1, 1, 2)
         return cv2.undistortPointsIter(points, self.K, self.D, None, self.K, UNDISTORT_CRITERIA
@@ -112,12 +117,24 @@ class CameraModel:
 
     def distort(self, pixel: Sequence[float]) -> np.ndarray:
         """Inverse of `undistort`: where an ideal pinhole pixel appears through the lens."""
-        if not np.any(self.D):
+        if not self.has_distortion:
             return np.asarray(pixel, dtype=float)
         normalized = np.linalg.solve(self.K, np.array([pixel[0], pixel[1], 1.0]))
         rays = normalized.reshape(1, 1, 3)
         image, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), self.K, self.D)
         return image.reshape(2)
+
+
+# Compiled: numpy's per-call overhead is most of the cost of a 3x3 product.
+@njit(cache=True)
+def _project(AR, At, point):  # pragma: no cover  (compiled by numba)
+    homogeneous = AR @ point + At
+    return homogeneous[:2] / homogeneous[2], homogeneous[2]
+
+
+@njit(cache=True)
+def _back_project(normal_inverse, At, u, v, lam):  # pragma: no cover
+    return normal_inverse @ (lam * np.array([u, v, 1.0]) - At)
 
 
 def look_at_orientation(position: Sequence[float], target: Sequence[float]) -> np.ndarray:

@@ -12,7 +12,7 @@ people lined up along the camera's axis.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,8 +26,7 @@ from .ranges import tag_point
 POSITION_COLUMNS = [0, 2]
 
 
-@dataclass(frozen=True)
-class CameraObservation:
+class CameraObservation(NamedTuple):
     """Innovation y (at the predicted state), Jacobian H (m x 4) and noise R (m x m) of one box."""
 
     innovation: np.ndarray

@@ -13,8 +13,7 @@ import dataclasses
 import heapq
 import itertools
 from collections import Counter
-from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 from people_detector.detections import Box
 
@@ -26,8 +25,7 @@ from .tracker import Estimate, RangeMeasurement, TagTracker
 RANGE, DETECTIONS = 0, 1
 
 
-@dataclass(frozen=True)
-class Output:
+class Output(NamedTuple):
     """An estimate to publish: which tag, which filter (`fused` or `wsn`), the estimate."""
 
     tag_id: str

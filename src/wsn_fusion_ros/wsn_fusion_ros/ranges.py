@@ -68,7 +68,7 @@ def _multilaterate(anchors: tuple, distances: tuple, tag_height: float, outlier_
         starts = [position]
 
 
-multilaterate.cache_clear = _multilaterate.cache_clear
+multilaterate.cache_clear, multilaterate.cache_info = _multilaterate.cache_clear, _multilaterate.cache_info
 
 
 def _grid_starts(anchor_xyz: np.ndarray, measured: np.ndarray, tag_height: float, count: int = 2

@@ -47,6 +47,37 @@ class Estimate(NamedTuple):
     camera_frame: str | None = None
 
 
+class RangeWindow:
+    """The n latest ranges of paper mode (Eq. 11) in a ring of arrays for the compiled window
+    update: anchor positions (m), distances (m), variances (m^2); `start` is the oldest slot."""
+
+    def __init__(self, size: int) -> None:
+        self.anchors, self.distances = np.zeros((size, 3)), np.zeros(size)
+        self.variances = np.zeros(size)
+        self.start = self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def append(self, anchor: np.ndarray, distance: float, variance: float) -> None:
+        """Add the newest range in place of the oldest one of a full window."""
+        capacity = len(self.distances)
+        if self.size < capacity:
+            slot = (self.start + self.size) % capacity
+            self.size += 1
+        else:
+            slot, self.start = self.start, (self.start + 1) % capacity
+        self.anchors[slot], self.distances[slot], self.variances[slot] = anchor, distance, variance
+
+    def clear(self) -> None:
+        """Forget every range."""
+        self.start = self.size = 0
+
+    def ring(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+        """The arrays, the oldest slot and the number of ranges, as `_window_update` takes them."""
+        return self.anchors, self.distances, self.variances, self.start, self.size
+
+
 class TagTracker:
     """EKF of one tag; `cameras` ({optical frame id: model}) empty makes it the WSN-only twin."""
 
@@ -55,7 +86,7 @@ class TagTracker:
         self.cameras = dict(cameras or {}) if config.camera is not None else {}
         self.anchors = {k: np.asarray(v, dtype=float) for k, v in config.anchors.items()}
         self.counts: Counter[str] = Counter()
-        self.range_window: deque[RangeMeasurement] = deque(maxlen=config.window_size)
+        self.range_window = RangeWindow(config.window_size)
         self.recent_ranges: deque[RangeMeasurement] = deque(maxlen=config.start_ranges)
         self.reset()
 
@@ -95,9 +126,8 @@ class TagTracker:
             self.startup_ranges.append(m)
             return self._try_start(m.stamp)
         if self.config.mode == "paper":
-            self.predict_to(m.stamp)
-            self.range_window.append(m)
-            return self._paper_cycle()
+            self._add_to_window(m)
+            return self._paper_cycle(m.stamp)
         return self._sequential_range(m)
 
     def add_detections(self, stamp: float, boxes: Sequence[Box], frame_id: str) -> Estimate | None:
@@ -204,7 +234,8 @@ class TagTracker:
         self.P = np.diag([0.0, cfg.initial_sigma_velocity**2] * 2)
         self.P[np.ix_([0, 2], [0, 2])] = position_cov
         self.stamp = stamp
-        self.range_window.extend(first[-cfg.window_size:])
+        for m in first[-cfg.window_size:]:
+            self._add_to_window(m)
         self.startup_ranges = []
         self.counts["starts"] += 1
         return self._estimate()
@@ -240,24 +271,27 @@ class TagTracker:
             return self._try_start(recent[-1].stamp)
         return None
 
-    def _paper_cycle(self) -> Estimate:
-        """One cycle of Fig. 3: n latest ranges (Eq. 11, 22) and, if found, the object (Eq. 20-21)."""
-        window = self.range_window
-        n = len(window)
-        anchors = np.array([self.anchors[m.anchor_id] for m in window])
-        distances = np.array([m.distance for m in window])
-        noise = np.array([self._variance(m) + (n - i) for i, m in enumerate(window, start=1)])
-        candidates = self.camera_candidates(self.pending_boxes[1], self.pending_boxes[0]) \
-            if self.pending_boxes else []
-        observation = min(candidates, key=lambda c: c[0])[2] if candidates else None
-        self.pending_boxes = None
+    def _add_to_window(self, m: RangeMeasurement) -> None:
+        self.range_window.append(self.anchors[m.anchor_id], m.distance, self._variance(m))
+
+    def _paper_cycle(self, stamp: float) -> Estimate:
+        """One cycle of Fig. 3 at the newest range's stamp: predict, n latest ranges (Eq. 11, 22)
+        and, if found, the object (Eq. 20-21), whose measurement needs the prediction first."""
+        observation = None
+        if self.pending_boxes:
+            self.predict_to(stamp)
+            candidates = self.camera_candidates(self.pending_boxes[1], self.pending_boxes[0])
+            observation = min(candidates, key=lambda c: c[0])[2] if candidates else None
+            self.pending_boxes = None
         if observation is None:
             camera = NO_CAMERA_ROWS
         else:
             camera = (observation.innovation, observation.H, observation.R)
             self.counts["camera_updates"] += 1
-        self.x, self.P = _window_update(self.x, self.P, anchors, distances, noise,
+        self.x, self.P = _window_update(self.x, self.P, max(0.0, stamp - self.stamp),
+                                        self.config.process_noise_q, *self.range_window.ring(),
                                         self.config.tag_height, *camera)
+        self.stamp = max(stamp, self.stamp)
         return self._estimate(observation)
 
     def _estimate(self, observation: CameraObservation | None = None) -> Estimate:
@@ -280,16 +314,20 @@ def _range_step(x, P, dt, q, anchor, distance, variance, tag_height, gate):  # p
 
 
 @njit(cache=True)
-def _window_update(x, P, anchors, distances, noise, tag_height, camera_innovation, camera_H,
-                   camera_R):  # pragma: no cover
-    """Paper mode's batch update: the window's range rows (Eq. 12-13) with R = diag(noise)
-    (Eq. 11, 22), stacked over the camera rows and their block of R (Eq. 20-21)."""
-    n, k = distances.shape[0], camera_innovation.shape[0]
+def _window_update(x, P, dt, q, anchors, distances, variances, start, n, tag_height,
+                   camera_innovation, camera_H, camera_R):  # pragma: no cover
+    """Paper mode's cycle as one kernel: predict by dt (Eq. 7), then the batch update of the rows
+    of the window's n ranges, oldest first from ring slot `start` (Eq. 12-13), with
+    R = diag(sigma_i^2 + w_i), w_i = n - i (Eq. 11, 22), stacked over the camera rows and their
+    block of R (Eq. 20-21)."""
+    x, P = motion.predict(x, P, dt, q)
+    k = camera_innovation.shape[0]
     innovation, H, R = np.empty(n + k), np.zeros((n + k, x.shape[0])), np.zeros((n + k, n + k))
     for i in range(n):
-        innovation[i] = distances[i] - predicted_range(x, anchors[i], tag_height)
-        H[i] = range_jacobian(x, anchors[i], tag_height)
-        R[i, i] = noise[i]
+        slot = (start + i) % distances.shape[0]
+        innovation[i] = distances[slot] - predicted_range(x, anchors[slot], tag_height)
+        H[i] = range_jacobian(x, anchors[slot], tag_height)
+        R[i, i] = variances[slot] + (n - 1 - i)
     innovation[n:] = camera_innovation
     H[n:] = camera_H
     R[n:, n:] = camera_R
@@ -305,6 +343,6 @@ def compile_kernels() -> None:
     _range_step(x, P, 0.1, 0.1, anchor, 1.0, 1.0, 1.0, 0.0)
     for rows in (NO_CAMERA_ROWS, (np.zeros(1), np.ones((1, 4)), np.eye(1)),
                  (np.zeros(2), np.ones((2, 4)), np.eye(2))):
-        _window_update(x, P, np.ones((2, 3)), np.ones(2), np.ones(2), 1.0, *rows)
+        _window_update(x, P, 0.1, 0.1, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2, 1.0, *rows)
         if len(rows[0]):
             ekf.mahalanobis_squared(rows[0], ekf.innovation_covariance(P, rows[1], rows[2]))
