@@ -5,10 +5,14 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.setup-stamp
 PACKAGES := src/wsn_fusion_ros src/people_detector src/wsn_ranging_driver
 PACKAGE_FILES := requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py $(p)/setup.cfg)
+# numba caches each compiled kernel beside its source but checks only that file for changes, and
+# the kernels call each other across these files: any change recompiles all of them.
+KERNEL_SOURCES := $(wildcard src/wsn_fusion_ros/wsn_fusion_ros/*.py)
+KERNEL_STAMP := $(VENV)/.kernels-stamp
 
 .PHONY: setup demo test bench bags clean
 
-setup: $(STAMP)
+setup: $(STAMP) $(KERNEL_STAMP)
 
 $(STAMP): $(PACKAGE_FILES)
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 2; }
@@ -16,8 +20,12 @@ $(STAMP): $(PACKAGE_FILES)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
 	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PACKAGES),-e $(p))
-	$(PY) -c "from wsn_fusion_ros.tracker import compile_kernels; compile_kernels()"
 	touch $(STAMP)
+
+$(KERNEL_STAMP): $(STAMP) $(KERNEL_SOURCES)
+	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
+	$(PY) -c "from wsn_fusion_ros.tracker import compile_kernels; compile_kernels()"
+	touch $(KERNEL_STAMP)
 
 demo: setup
 	$(PY) -m wsn_fusion_ros.demo --output-dir out/demo

@@ -174,3 +174,29 @@ def test_multilateration_results_are_shared_but_not_aliased():
     second, _ = multilaterate(anchors, distances, 1.0)
     assert multilaterate.cache_info().hits == 1
     assert np.allclose(second, [1.1, 5.3], atol=1e-6)
+
+
+def test_range_step_is_predict_then_gated_scalar_update():
+    from wsn_fusion_ros.tracker import _range_step
+
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        x, P = rng.normal(size=4), _random_spd(rng)
+        dt, distance, variance = rng.uniform(0, 0.2), rng.uniform(1, 8), rng.uniform(0.05, 0.5)
+        xp, Pp = motion.predict(x, P, dt, 0.5)
+        expected = ekf.update_scalar(xp, Pp, distance - predicted_range(xp, ANCHOR, 1.0),
+                                     range_jacobian(xp, ANCHOR, 1.0), variance, 10.83)
+        x_new, P_new, accepted = _range_step(x, P, dt, 0.5, ANCHOR, distance, variance, 1.0, 10.83)
+        assert accepted == (expected is not None)
+        assert np.allclose(x_new, expected[0] if accepted else xp, atol=1e-12)
+        assert np.allclose(P_new, expected[1] if accepted else Pp, atol=1e-12)
+
+
+def test_compiled_linear_algebra_matches_numpy():
+    from wsn_fusion_ros.linalg import matmul, matvec, solve_spd
+
+    rng = np.random.default_rng(4)
+    for n in range(1, 9):
+        S, B, v = _random_spd(rng, n), rng.normal(size=(n, 4)), rng.normal(size=4)
+        assert np.allclose(solve_spd(S, B), np.linalg.solve(S, B), rtol=0, atol=1e-12)
+        assert np.allclose(matmul(B, B.T), B @ B.T) and np.allclose(matvec(B, v), B @ v)

@@ -1,29 +1,19 @@
 """The EKF measurement update (Eq. 3-6), with the Joseph form of Eq. 6 and chi-square gating.
 
 The update functions are compiled with numba and take float64 arrays: for 4x4 matrices the
-per-call overhead of numpy (and of BLAS) costs more than the arithmetic, so the products are
-written as loops.
+per-call overhead of numpy costs more than the arithmetic.
 """
 import numpy as np
 from numba import njit
 from scipy.stats import chi2
 
-
-@njit(cache=True)
-def _matmul(A, B):  # pragma: no cover  (compiled by numba)
-    out = np.zeros((A.shape[0], B.shape[1]))
-    for i in range(A.shape[0]):
-        for k in range(A.shape[1]):
-            a = A[i, k]
-            for j in range(B.shape[1]):
-                out[i, j] += a * B[k, j]
-    return out
+from .linalg import matmul, matvec, solve_spd
 
 
 @njit(cache=True)
 def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
     """S = H P H^T + R (Eq. 3)."""
-    return _matmul(_matmul(H, P), H.T) + R
+    return matmul(matmul(H, P), H.T) + R
 
 
 @njit(cache=True)
@@ -31,7 +21,7 @@ def mahalanobis_squared(innovation: np.ndarray, S: np.ndarray) -> float:
     """Squared Mahalanobis distance y^T S^-1 y of an innovation y, chi-square distributed."""
     if innovation.shape[0] == 1:
         return innovation[0] * innovation[0] / S[0, 0]
-    return innovation @ np.linalg.solve(S, innovation)
+    return np.sum(innovation * solve_spd(S, np.expand_dims(innovation, 1))[:, 0])
 
 
 @njit(cache=True)
@@ -43,15 +33,11 @@ def update(
     The Joseph form (I - K H) P (I - K H)^T + K R K^T equals Eq. 6 for the optimal gain but stays
     symmetric positive definite under rounding, which matters over long runs.
     """
-    PHt = _matmul(P, H.T)
-    K = np.linalg.solve(_matmul(H, PHt) + R, np.ascontiguousarray(PHt.T)).T
-    I_KH = np.eye(x.shape[0]) - _matmul(K, H)
-    P_new = _matmul(_matmul(I_KH, P), I_KH.T) + _matmul(_matmul(K, R), K.T)
-    x_new = x.copy()
-    for i in range(x.shape[0]):
-        for j in range(innovation.shape[0]):
-            x_new[i] += K[i, j] * innovation[j]
-    return x_new, 0.5 * (P_new + P_new.T)
+    PHt = matmul(P, H.T)
+    K = solve_spd(matmul(H, PHt) + R, PHt.T).T
+    I_KH = np.eye(x.shape[0]) - matmul(K, H)
+    P_new = matmul(matmul(I_KH, P), I_KH.T) + matmul(matmul(K, R), K.T)
+    return x + matvec(K, innovation), 0.5 * (P_new + P_new.T)
 
 
 def update_scalar(

@@ -2,6 +2,8 @@
 import numpy as np
 from numba import njit
 
+from .linalg import matmul, matvec
+
 STATE_DIM = 4
 POSITION_INDEX = (0, 2)
 
@@ -30,7 +32,7 @@ def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float) -> tuple[np.ndarr
     """EKF predict, Eq. 2 and 7: x = F x, P = F P F^T + Q (float arrays; compiled, as numpy's
     per-call overhead dominates 4x4 arithmetic)."""
     F = transition_matrix(dt)
-    return F @ x, F @ P @ F.T + process_noise(dt, q)
+    return matvec(F, x), matmul(matmul(F, P), F.T) + process_noise(dt, q)
 
 
 def position(x: np.ndarray) -> np.ndarray:

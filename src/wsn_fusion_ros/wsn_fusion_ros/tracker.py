@@ -335,8 +335,9 @@ def _window_update(x, P, dt, q, anchors, distances, variances, start, n, tag_hei
 
 
 def compile_kernels() -> None:
-    """Have numba compile (or load from its cache) the predict and update kernels now: the first
-    call otherwise stalls for seconds, e.g. while a live node's first measurements queue up."""
+    """Have numba compile (or load from its cache) every kernel the filters call, with the types
+    they call it with: a first call otherwise stalls for seconds, e.g. while a live node's first
+    measurements queue up."""
     x, P, anchor = np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), np.ones(3)
     motion.predict(x, P, 0.1, 0.1)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
@@ -345,4 +346,7 @@ def compile_kernels() -> None:
                  (np.zeros(2), np.ones((2, 4)), np.eye(2))):
         _window_update(x, P, 0.1, 0.1, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2, 1.0, *rows)
         if len(rows[0]):
+            ekf.update(x, P, *rows)
             ekf.mahalanobis_squared(rows[0], ekf.innovation_covariance(P, rows[1], rows[2]))
+    camera = CameraModel.from_pose(np.eye(3), np.zeros(5), np.zeros(3), (0.0, 0.0, 0.0, 1.0))
+    camera.back_project(camera.project(np.ones(3))[0], 1.0)
