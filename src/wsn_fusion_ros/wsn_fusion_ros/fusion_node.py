@@ -79,6 +79,8 @@ class FusionNode(Node):
         flat = declare_parameters(self)
         self.config = build_config(flat)
         self.settings = node_settings(flat)
+        self.get_logger().info("loading the filter kernels (the first start after an install "
+                               "compiles them: about 20 s)")
         compile_kernels()  # before any subscription exists
         self.cameras = camera_models(self.config, {})
         self.fusion = LiveFusion(self.config, self.cameras, self.settings["reorder_window"],
