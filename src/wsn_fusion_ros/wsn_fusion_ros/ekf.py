@@ -19,8 +19,6 @@ def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.nda
 @njit(cache=True)
 def mahalanobis_squared(innovation: np.ndarray, S: np.ndarray) -> float:
     """Squared Mahalanobis distance y^T S^-1 y of an innovation y, chi-square distributed."""
-    if innovation.shape[0] == 1:
-        return innovation[0] * innovation[0] / S[0, 0]
     return np.sum(innovation * solve_spd(S, np.expand_dims(innovation, 1))[:, 0])
 
 
@@ -34,7 +32,7 @@ def update(
     symmetric positive definite under rounding, which matters over long runs.
     """
     PHt = matmul(P, H.T)
-    K = solve_spd(matmul(H, PHt) + R, PHt.T).T
+    K = solve_spd(innovation_covariance(P, H, R), PHt.T).T
     I_KH = np.eye(x.shape[0]) - matmul(K, H)
     P_new = matmul(matmul(I_KH, P), I_KH.T) + matmul(matmul(K, R), K.T)
     return x + matvec(K, innovation), 0.5 * (P_new + P_new.T)

@@ -288,10 +288,10 @@ class TagTracker:
         else:
             camera = (observation.innovation, observation.H, observation.R)
             self.counts["camera_updates"] += 1
-        self.x, self.P = _window_update(self.x, self.P, max(0.0, stamp - self.stamp),
+        self.x, self.P = _window_update(self.x, self.P, stamp - self.stamp,
                                         self.config.process_noise_q, *self.range_window.ring(),
                                         self.config.tag_height, *camera)
-        self.stamp = max(stamp, self.stamp)
+        self.stamp = stamp
         return self._estimate(observation)
 
     def _estimate(self, observation: CameraObservation | None = None) -> Estimate:
@@ -342,11 +342,10 @@ def compile_kernels() -> None:
     motion.predict(x, P, 0.1, 0.1)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
     _range_step(x, P, 0.1, 0.1, anchor, 1.0, 1.0, 1.0, 0.0)
-    for rows in (NO_CAMERA_ROWS, (np.zeros(1), np.ones((1, 4)), np.eye(1)),
-                 (np.zeros(2), np.ones((2, 4)), np.eye(2))):
-        _window_update(x, P, 0.1, 0.1, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2, 1.0, *rows)
-        if len(rows[0]):
-            ekf.update(x, P, *rows)
-            ekf.mahalanobis_squared(rows[0], ekf.innovation_covariance(P, rows[1], rows[2]))
+    _window_update(x, P, 0.1, 0.1, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2, 1.0,
+                   *NO_CAMERA_ROWS)
+    camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
+    ekf.update(x, P, *camera_rows)
+    ekf.mahalanobis_squared(camera_rows[0], ekf.innovation_covariance(P, *camera_rows[1:]))
     camera = CameraModel.from_pose(np.eye(3), np.zeros(5), np.zeros(3), (0.0, 0.0, 0.0, 1.0))
     camera.back_project(camera.project(np.ones(3))[0], 1.0)
