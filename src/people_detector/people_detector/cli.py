@@ -6,6 +6,7 @@ import sys
 from typing import Any, Callable, NoReturn, Optional, Sequence
 
 from .params import ParameterError
+from .ssd import ModelError
 
 EXIT_USAGE = 2
 
@@ -47,7 +48,7 @@ def run_node(program: str, description: str, make_node: Callable[[], Any], param
         node = make_node()
         executor.add_node(node)
         executor.spin_until_future_complete(node.done)
-    except (ParameterError, ParameterException) as exc:
+    except (ParameterError, ParameterException, ModelError) as exc:
         fail(program, str(exc))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -1,6 +1,7 @@
 """`detect_video`: run the people detector over a video offline, write MOTChallenge boxes, score them.
 
-Rows are `frame,-1,x,y,w,h,score,-1,-1,-1` (frames counted from 1). With `--gt` (a MOTChallenge
+The detector is the `ssd` backend unless `--backend hog` (or a params file's `backend`) says
+otherwise. Rows are `frame,-1,x,y,w,h,score,-1,-1,-1` (frames counted from 1). With `--gt` (a MOTChallenge
 ground-truth file) it prints precision, recall and F1 at IoU >= 0.5 and the detector's frames per
 second, and writes them as JSON (`--metrics`).
 """
@@ -17,9 +18,11 @@ import numpy as np
 import yaml
 
 from .cli import OneLineParser, fail
-from .detector import PARAM_NAMES, DefaultHogDetector, Detector, HogDetector, HogParams, parse_roi
+from .backends import BACKENDS, DETECTOR_PARAMS, make_detector
+from .detector import DefaultHogDetector, Detector, parse_roi
 from .evaluation import read_mot, score_sequence, write_mot_rows
 from .params import ParameterError
+from .ssd import ModelError
 from .video import VideoError, VideoReader
 
 
@@ -34,26 +37,37 @@ def build_parser() -> OneLineParser:
                              ".metrics.json, or detect_video.metrics.json)")
     parser.add_argument("--params", type=Path,
                         help="people_detector params YAML (people_detector: ros__parameters: ...) "
-                             "for the detector settings; default: the tuned built-in settings")
+                             "for the detector settings (backend, ssd_*, HOG settings, roi_px); "
+                             "default: the built-in settings")
+    parser.add_argument("--backend", choices=BACKENDS,
+                        help="detector backend (default: the params file's, else ssd)")
     parser.add_argument("--opencv-default", action="store_true",
-                        help="use OpenCV's HOG with default settings instead (the baseline)")
+                        help="use OpenCV's HOG with default settings instead (the HOG baseline)")
     parser.add_argument("--threads", type=int, default=-1,
                         help="cv2.setNumThreads value (-1 = OpenCV default, all cores)")
     return parser
 
 
-def load_params(path: Path) -> tuple[HogParams, Any]:
-    """Detector settings and ROI of a people_detector params YAML; raises ParameterError."""
+def load_params(path: Path) -> dict[str, Any]:
+    """The detector settings (and `roi_px`) of a people_detector params YAML; raises ParameterError."""
     try:
         doc = yaml.safe_load(path.read_text()) or {}
         section = doc["people_detector"]["ros__parameters"]
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
         raise ParameterError(f"params file '{path}': no people_detector: ros__parameters: ({exc})") from None
+    if not isinstance(section, dict):
+        raise ParameterError(f"params file '{path}': people_detector: ros__parameters: is not a mapping")
+    return {k: v for k, v in section.items() if k in DETECTOR_PARAMS or k == "roi_px"}
+
+
+def build_detector(values: dict[str, Any], opencv_default: bool) -> Detector:
+    """The detector of `values` (see load_params), or OpenCV's default HOG; raises ParameterError, ModelError."""
+    if opencv_default:
+        return DefaultHogDetector()
     try:
-        params = HogParams(**{k: section[k] for k in PARAM_NAMES if k in section})
-    except TypeError as exc:
-        raise ParameterError(f"params file '{path}': {exc}") from None
-    return params, parse_roi(section.get("roi_px", []))
+        return make_detector(values)
+    except TypeError as exc:  # a YAML value of the wrong type, compared against its range
+        raise ParameterError(f"bad detector setting type ({exc})") from None
 
 
 def run(frames: Iterable[np.ndarray], detector: Detector, roi: Any, out: TextIO) -> tuple[dict[int, list], float]:
@@ -82,13 +96,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     cv2.setNumThreads(args.threads)
     try:
-        params, roi = load_params(args.params) if args.params else (HogParams(), None)
+        values = load_params(args.params) if args.params else {}
+        if args.backend:
+            values["backend"] = args.backend
+        roi = parse_roi(values.get("roi_px", []))
+        detector = build_detector(values, args.opencv_default)
         reader = VideoReader(str(args.video))
         if args.gt is not None and not args.gt.is_file():
             raise ParameterError(f"ground truth '{args.gt}' not found")
-    except (ParameterError, VideoError) as exc:
+    except (ParameterError, ModelError, VideoError) as exc:
         fail("detect_video", str(exc))
-    detector = DefaultHogDetector() if args.opencv_default else HogDetector(params)
     out = args.output.open("w") if args.output else sys.stdout
     try:
         boxes, busy = run(reader.frames(), detector, roi, out)

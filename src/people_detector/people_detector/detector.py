@@ -91,9 +91,9 @@ class HogDetector:
 
     def detect(self, frame: np.ndarray, roi: Optional[Roi] = None) -> list[Box]:
         """Person boxes in `frame` pixels, best score first; only inside `roi` when given."""
-        x0, y0, crop = _crop(frame, roi)
+        x0, y0, region = crop(frame, roi)
         factor = self.params.resize_factor
-        image = _rescale(crop, factor)
+        image = _rescale(region, factor)
         if image.shape[0] < HOG_WINDOW_PX[1] or image.shape[1] < HOG_WINDOW_PX[0]:
             return []
         p = self.params
@@ -119,8 +119,8 @@ class DefaultHogDetector:
 
     def detect(self, frame: np.ndarray, roi: Optional[Roi] = None) -> list[Box]:
         """Boxes of winStride 8x8, padding 32x32, scale 1.05, grouping threshold 2."""
-        x0, y0, crop = _crop(frame, roi)
-        rects, weights = self._hog.detectMultiScale(crop, winStride=(8, 8), padding=(32, 32), scale=1.05)
+        x0, y0, region = crop(frame, roi)
+        rects, weights = self._hog.detectMultiScale(region, winStride=(8, 8), padding=(32, 32), scale=1.05)
         scores = np.ravel(weights) if len(weights) else np.ones(len(rects))
         boxes = []
         for rect, score in zip(rects, scores):
@@ -156,7 +156,8 @@ def parse_roi(values: Sequence[int], name: str = "roi_px") -> Optional[Roi]:
     return tuple(int(v) for v in values)  # type: ignore[return-value]
 
 
-def _crop(frame: np.ndarray, roi: Optional[Roi]) -> tuple[int, int, np.ndarray]:
+def crop(frame: np.ndarray, roi: Optional[Roi]) -> tuple[int, int, np.ndarray]:
+    """Offset (x, y) and view of the `roi` part of `frame` (the whole frame when `roi` is None)."""
     if roi is None:
         return 0, 0, frame
     x, y, w, h = roi

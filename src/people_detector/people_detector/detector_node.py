@@ -9,7 +9,6 @@ from __future__ import annotations
 import threading
 import time
 from collections import Counter
-from dataclasses import asdict
 from typing import Any, Optional
 
 import cv2
@@ -21,8 +20,9 @@ from sensor_msgs.msg import CompressedImage, Image, PointCloud2
 from std_msgs.msg import Header
 
 from . import detections, imaging
+from .backends import DETECTOR_PARAMS, make_detector
 from .cli import declare_parameters, run_node
-from .detector import PARAM_DOCS, Detector, HogDetector, HogParams, parse_roi
+from .detector import Detector, parse_roi
 from .params import require
 from .pipeline import LatestSlot, RateMeter
 
@@ -36,8 +36,7 @@ NODE_PARAMS: dict[str, tuple[Any, str]] = {
                            "0 = none, n = n threads"),
     "diagnostics_period_s": (1.0, "period of the diagnostics message, s"),
 }
-HOG_DEFAULTS = asdict(HogParams())
-ALL_PARAMS = {**NODE_PARAMS, **{k: (HOG_DEFAULTS[k], PARAM_DOCS[k]) for k in HOG_DEFAULTS}}
+ALL_PARAMS = {**NODE_PARAMS, **DETECTOR_PARAMS}
 
 
 class PeopleDetectorNode(Node):
@@ -49,8 +48,8 @@ class PeopleDetectorNode(Node):
         values = declare_parameters(self, ALL_PARAMS)
         self._check(values)
         self._roi = parse_roi(values["roi_px"])
-        self._detector = detector or HogDetector(HogParams(**{k: values[k] for k in HOG_DEFAULTS}))
         cv2.setNumThreads(int(values["opencv_threads"]))
+        self._detector = detector or make_detector(values)
         self._compressed = values["image_transport"] == "compressed"
         self._slot: LatestSlot[tuple[Any, float]] = LatestSlot()
         self._input_rate, self._processed_rate = RateMeter(), RateMeter()
@@ -68,7 +67,8 @@ class PeopleDetectorNode(Node):
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name="people_detector", daemon=True)
         self._worker.start()
-        self.get_logger().info(f"detecting people on {self.resolve_topic_name(topic)}")
+        backend = "custom" if detector else values["backend"]
+        self.get_logger().info(f"detecting people on {self.resolve_topic_name(topic)} ({backend} backend)")
 
     @property
     def dropped(self) -> int:

@@ -1,0 +1,48 @@
+"""The detector backends and their parameters, shared by the node and `detect_video`. No ROS imports.
+
+`ssd` (the default) is the SSDLite MobileNetV2 pedestrian model through cv2.dnn; `hog` is OpenCV's
+HOG people detector with the tuned settings. Every parameter of both backends is validated,
+whichever backend runs, so a bad value never waits for the day someone switches backends.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any, Mapping
+
+from .detector import PARAM_DOCS as HOG_PARAM_DOCS
+from .detector import Detector, HogDetector, HogParams
+from .params import require
+from .ssd import SSD_PARAM_DOCS, SSD_PARAM_NAMES, SSD_PREFIX, SsdDetector, SsdParams
+
+BACKENDS = ("ssd", "hog")
+DEFAULT_BACKEND = "ssd"
+_SSD_DEFAULTS = asdict(SsdParams())
+_HOG_DEFAULTS = asdict(HogParams())
+DETECTOR_PARAMS: dict[str, tuple[Any, str]] = {
+    "backend": (DEFAULT_BACKEND, "people detector: 'ssd' (SSDLite MobileNetV2 pedestrian model, cv2.dnn) or "
+                                 "'hog' (OpenCV's HOG people detector, tuned); the other backend's "
+                                 "parameters are checked but unused"),
+    **{SSD_PREFIX + k: (_SSD_DEFAULTS[k], f"[ssd] {SSD_PARAM_DOCS[k]}") for k in SSD_PARAM_NAMES},
+    **{k: (_HOG_DEFAULTS[k], f"[hog] {HOG_PARAM_DOCS[k]}") for k in _HOG_DEFAULTS},
+}
+
+
+def ssd_params(values: Mapping[str, Any]) -> SsdParams:
+    """SSD settings from `ssd_*` parameter values (missing ones take the defaults); checks them."""
+    return SsdParams(**{k: values[SSD_PREFIX + k] for k in SSD_PARAM_NAMES if SSD_PREFIX + k in values})
+
+
+def hog_params(values: Mapping[str, Any]) -> HogParams:
+    """HOG settings from parameter values (missing ones take the defaults); checks them."""
+    return HogParams(**{k: values[k] for k in _HOG_DEFAULTS if k in values})
+
+
+def make_detector(values: Mapping[str, Any]) -> Detector:
+    """The detector that `values` (parameter name -> value, missing = default) select.
+
+    Raises ParameterError naming a bad parameter, ModelError naming a missing or unusable model file.
+    """
+    backend = values.get("backend", DEFAULT_BACKEND)
+    require("backend", backend in BACKENDS, " or ".join(repr(b) for b in BACKENDS), backend)
+    ssd, hog = ssd_params(values), hog_params(values)
+    return SsdDetector(ssd) if backend == "ssd" else HogDetector(hog)
