@@ -9,7 +9,8 @@ import pytest
 
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import load_bag, truth_at
-from wsn_fusion_ros.graph_demo import DISCOVERY_SECONDS, exe, private_ros_env, process
+from fixtures.vehicle_listener import READY_LINE
+from wsn_fusion_ros.graph_demo import exe, play_args, private_ros_env, process, wait_for_output
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG, PARAMS = ROOT / "bags" / "hallway_towards", ROOT / "bags" / "hallway_towards.yaml"
@@ -32,12 +33,12 @@ def received(tmp_path_factory):
         stack.enter_context(process([exe("fusion_node"), "--ros-args", "--params-file",
                                      str(PARAMS), "-p", "sensor_timeout:=30.0"], env,
                                     out / "fusion.log"))
-        stack.enter_context(process([exe("python"), str(LISTENER), str(out / "received.json")],
-                                    env, out / "listener.log"))
-        time.sleep(DISCOVERY_SECONDS)
-        stack.enter_context(process([exe("bag_play"), str(BAG), "--rate", "3", "--topics",
-                                     *FUSION_INPUTS, "--wait-for-subscribers", "--delay", "1"],
-                                    env, out / "play.log")).wait(90)
+        listener = stack.enter_context(process(
+            [exe("python"), str(LISTENER), str(out / "received.json")], env, out / "listener.log"))
+        wait_for_output(listener, out / "listener.log", READY_LINE)
+        player = stack.enter_context(process(play_args(BAG, 3, "--topics", *FUSION_INPUTS), env,
+                                             out / "play.log"))
+        assert player.wait(90) == 0, (out / "play.log").read_text()
         time.sleep(1.0)
     return json.loads((out / "received.json").read_text()), out
 

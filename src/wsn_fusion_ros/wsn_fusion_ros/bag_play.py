@@ -60,13 +60,21 @@ class Player:
             raise ValueError(f"{self._bag}: none of the selected topics has an installed type")
         return publishers
 
-    def wait_for_subscribers(self) -> bool:
-        """Wait until every played topic has a matched subscription; False on shutdown."""
+    def wait_for_subscribers(self, timeout_s: float = 0.0) -> bool:
+        """Wait until every played topic has a matched subscription; False on shutdown.
+
+        With `timeout_s` > 0, RuntimeError naming the topics still without one after that long.
+        """
         self._node.get_logger().info("waiting for a subscriber on each of "
                                      + ", ".join(self._publishers))
+        deadline = time.monotonic() + timeout_s
         while rclpy.ok():
-            if all(p.get_subscription_count() > 0 for p in self._publishers.values()):
+            lonely = [t for t, p in self._publishers.items() if p.get_subscription_count() == 0]
+            if not lonely:
                 return True
+            if timeout_s > 0 and time.monotonic() > deadline:
+                raise RuntimeError(f"no subscriber on {', '.join(lonely)} after {timeout_s:g} s "
+                                   "(--wait-timeout)")
             time.sleep(0.05)
         return False
 
@@ -130,6 +138,10 @@ def build_parser() -> cli.OneLineParser:
     parser.add_argument("--wait-for-subscribers", action="store_true",
                         help="before the first message, wait until every played topic has a "
                         "subscriber (then --delay)")
+    parser.add_argument("--wait-timeout", type=float, default=0.0, metavar="S",
+                        help="with --wait-for-subscribers: give up after S seconds (wall) with "
+                        "an error naming the topics still without a subscriber (default 0: wait "
+                        "forever)")
     parser.add_argument("--delay", type=float, default=1.0, metavar="S",
                         help="wait S seconds (wall) before the first message so that subscribers "
                         "discover the publishers (default 1.0)")
@@ -143,8 +155,9 @@ def play(args: argparse.Namespace, argv: Sequence[str]) -> None:
     for name in ("rate", "clock_rate"):
         if getattr(args, name) <= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0")
-    if args.delay < 0:
-        raise ValueError("--delay must be >= 0")
+    for name in ("delay", "wait_timeout"):
+        if getattr(args, name) < 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 0")
     info = bagio.bag_info(args.bag)
     topics = [info.topics[t] for t in select_topics(info.topics, args.topics)]
     start_ns = playback_start_ns(info, args.start_offset)
@@ -152,7 +165,7 @@ def play(args: argparse.Namespace, argv: Sequence[str]) -> None:
     node = rclpy.create_node(PROG)
     try:
         player = Player(node, args.bag, topics, start_ns, args.rate, args.clock_rate)
-        if args.wait_for_subscribers and not player.wait_for_subscribers():
+        if args.wait_for_subscribers and not player.wait_for_subscribers(args.wait_timeout):
             return
         wall_start = time.monotonic() + args.delay
         while player.play_once(wall_start) and args.loop and rclpy.ok():

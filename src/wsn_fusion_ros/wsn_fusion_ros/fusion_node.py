@@ -37,6 +37,7 @@ from .params import (MAIN_CAMERA, NODE_SCHEMA, SCHEMA, ParamError, ParamSpec, bu
 from .tracker import compile_kernels
 
 NAME = "fusion_node"
+READY_LOG = "ready: tracking"  # start-up line, after every publisher and subscription exists
 ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
@@ -100,6 +101,8 @@ class FusionNode(Node):
         self.published_at_last_diagnostics: Counter[str] = Counter()
         self.anchors_pub.publish(messages.anchor_markers(self.config.anchors,
                                                          self.config.world_frame))
+        self.get_logger().info(f"{READY_LOG} {', '.join(self.config.tag_ids)} with "
+                               f"{len(self.config.cameras)} camera(s)")
 
     def _prefix(self, tag_id: str) -> str:
         return "" if len(self.config.tag_ids) == 1 else f"tags/{tag_id}/"

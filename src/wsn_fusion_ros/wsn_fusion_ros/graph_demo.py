@@ -18,7 +18,8 @@ from .evaluation import estimates_from_poses, metrics
 from .plots import sigma_plot, trajectory_plot
 
 BIN = Path(sys.executable).parent
-DISCOVERY_SECONDS = 3.0  # new publishers and subscribers find each other within this, busy host
+READY_TIMEOUT_S = 60.0  # a node's first start compiles the filter kernels (about 20 s, 2 cores)
+OUTPUTS = ("/fused_pose", "/wsn_pose", "/odometry")
 
 
 def private_ros_env() -> dict[str, str]:
@@ -48,19 +49,48 @@ def exe(name: str) -> str:
     return str(BIN / name)
 
 
+def wait_for_output(proc: subprocess.Popen, log: Path, text: str,
+                    timeout_s: float = READY_TIMEOUT_S) -> None:
+    """Block until a process started by `process` has written `text` to its log.
+
+    The readiness signal between processes (a node has matched its peers): no guessed sleeps.
+    RuntimeError naming the log if the process ends first or `timeout_s` passes.
+    """
+    deadline = time.monotonic() + timeout_s
+    while text not in log.read_text(errors="replace"):
+        if proc.poll() is not None:
+            raise RuntimeError(f"{log.name}: the process ended (exit {proc.returncode}) before "
+                               f"it printed {text!r}")
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"{log.name}: no {text!r} within {timeout_s:g} s")
+        time.sleep(0.05)
+
+
+def recorder_ready(recorder: subprocess.Popen, log: Path, topics: tuple[str, ...]) -> None:
+    """Wait until bag_record subscribes to each topic (it does once it sees the publisher)."""
+    for topic in topics:
+        wait_for_output(recorder, log, f"recording {topic} (")
+
+
+def play_args(bag: Path, rate: float, *extra: str,
+              wait_timeout_s: float = READY_TIMEOUT_S) -> list[str]:
+    """bag_play that starts only once every played topic has a subscriber (bounded wait)."""
+    return [exe("bag_play"), str(bag), "--rate", str(rate), *extra, "--wait-for-subscribers",
+            "--wait-timeout", f"{wait_timeout_s:g}", "--delay", "1"]
+
+
 def play_through_fusion(bag: Path, params: Path, out: Path, rate: float) -> dict:
     """bag_play -> fusion_node -> bag_record; returns message counts and live metrics."""
     env, recorded = private_ros_env(), out / "recorded"
-    topics = ["/fused_pose", "/wsn_pose", "/odometry", "/ground_truth/pose"]
     with ExitStack() as stack:
         stack.enter_context(process([exe("fusion_node"), "--ros-args", "--params-file", str(params)],
                                     env, out / "fusion_node.log"))
-        stack.enter_context(process([exe("bag_record"), "-o", str(recorded), *topics], env,
-                                    out / "bag_record.log"))
-        time.sleep(DISCOVERY_SECONDS)
-        player = subprocess.run([exe("bag_play"), str(bag), "--rate", str(rate),
-                                 "--wait-for-subscribers", "--delay", "1"], env=env,
-                                capture_output=True, text=True, timeout=300)
+        recorder = stack.enter_context(process(
+            [exe("bag_record"), "-o", str(recorded), *OUTPUTS, "/ground_truth/pose"], env,
+            out / "bag_record.log"))
+        recorder_ready(recorder, out / "bag_record.log", OUTPUTS)
+        player = subprocess.run(play_args(bag, rate), env=env, capture_output=True, text=True,
+                                timeout=300)
         if player.returncode != 0:
             raise RuntimeError(f"bag_play failed: {player.stderr.strip()}")
         time.sleep(1.0)
@@ -96,8 +126,10 @@ def emulator_through_driver(bag: Path, params: Path, out: Path, range_sigma: flo
     with ExitStack() as stack:
         stack.enter_context(process([exe("fusion_node"), "--ros-args", "--params-file", str(params)],
                                     env, out / "fusion_node.log"))
-        stack.enter_context(process([exe("bag_record"), "-o", str(recorded), "/fused_pose",
-                                     "/tags/tag_1/ranges"], env, out / "bag_record.log"))
+        recorder = stack.enter_context(process(
+            [exe("bag_record"), "-o", str(recorded), "/fused_pose", "/tags/tag_1/ranges"], env,
+            out / "bag_record.log"))
+        recorder_ready(recorder, out / "bag_record.log", ("/fused_pose",))
         emulator = stack.enter_context(process(
             [exe("transceiver_emulator"), "--dialect", "rtb", "--bag", str(bag), "--link",
              str(link), "--garble", "0.05", "--seed", "1"], env, out / "emulator.log"))
