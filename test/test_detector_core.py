@@ -8,6 +8,7 @@ import pytest
 import yaml
 
 from people_detector import calibration, evaluation
+from people_detector.backends import DETECTOR_PARAMS
 from people_detector.detections import Box
 from people_detector.detector import (OPENCV_SAMPLE_SHRINK, DefaultHogDetector, HogDetector, HogParams,
                                       non_maximum_suppression, parse_roi, refine_window)
@@ -111,6 +112,8 @@ def test_refinement_matches_the_opencv_sample_shrink():
 def test_config_yaml_carries_the_built_in_defaults():
     section = yaml.safe_load((CONFIG / "people_detector.yaml").read_text())["people_detector"]["ros__parameters"]
     assert {k: section[k] for k in asdict(HogParams())} == asdict(HogParams())
+    assert {k: section[k] for k in DETECTOR_PARAMS} == {k: default for k, (default, _) in DETECTOR_PARAMS.items()}
+    assert section["backend"] == "ssd"
 
 
 def test_matching_is_one_to_one_at_iou_half():

@@ -15,7 +15,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from std_msgs.msg import Header
 
-from people_detector import detections, imaging
+from people_detector import detections, evaluation, imaging, ssd
 from people_detector.detector_node import PeopleDetectorNode
 from people_detector.params import ParameterError
 from people_detector.video_source_node import VideoSourceNode
@@ -77,6 +77,12 @@ def image_msg(frame, sec, encoding="bgr8"):
     return Image(header=header, **imaging.bgr_to_image_fields(frame, encoding))
 
 
+@pytest.fixture(autouse=True)
+def private_model_cache(tmp_path, monkeypatch):
+    """The SSD text graph is generated into a per-test cache, not the user's."""
+    monkeypatch.setenv(ssd.CACHE_ENV, str(tmp_path / "cache"))
+
+
 def test_image_in_detections_out_with_the_image_stamp(ros):
     detector = ros(PeopleDetectorNode)
     probe = Probe(ros)
@@ -87,6 +93,20 @@ def test_image_in_detections_out_with_the_image_stamp(ros):
     assert (cloud.header.stamp.sec, cloud.header.stamp.nanosec) == (41, 500)
     assert cloud.header.frame_id == "camera_optical"
     assert len(detections.decode(cloud)) >= 3 and detector.processed == 1
+
+
+@pytest.mark.parametrize("backend, found", [("ssd", 5), ("hog", 3)])
+def test_each_backend_finds_the_people_of_a_real_frame(ros, backend, found):
+    ros(PeopleDetectorNode, parameter_overrides=[Parameter("backend", value=backend)])
+    probe = Probe(ros)
+    probe.connect()
+    probe.images.publish(image_msg(FRAME, 77))
+    wait_for(lambda: probe.clouds)
+    cloud = probe.clouds[0]
+    assert (cloud.header.stamp.sec, cloud.header.stamp.nanosec) == (77, 500)
+    truth = evaluation.read_mot(FIXTURES / "gt.txt")[1]
+    hits = evaluation.match_frame(detections.decode(cloud), truth)  # boxes at IoU >= 0.5
+    assert hits.true_positives >= found
 
 
 def test_empty_scene_gives_an_empty_cloud_and_bad_images_are_counted(ros):
@@ -128,8 +148,9 @@ def test_compressed_transport_and_debug_image(ros):
 
 
 def test_burst_drops_stale_frames_and_processes_the_newest(ros):
-    slow = [Parameter("min_person_height_px", value=96.0), Parameter("win_stride_px", value=4),
-            Parameter("scale_step", value=1.05)]  # the full-resolution, fine search: ~10x slower
+    slow = [Parameter("backend", value="hog"), Parameter("min_person_height_px", value=96.0),
+            Parameter("win_stride_px", value=4),
+            Parameter("scale_step", value=1.05)]  # HOG's full-resolution, fine search: ~10x slower
     detector = ros(PeopleDetectorNode, parameter_overrides=slow)
     probe = Probe(ros)
     probe.connect()
@@ -145,7 +166,9 @@ def test_burst_drops_stale_frames_and_processes_the_newest(ros):
 
 
 @pytest.mark.parametrize("name, value", [("image_transport", "theora"), ("roi_px", [0, 0, -5, 5]),
-                                         ("scale_step", 0.9), ("diagnostics_period_s", 0.0)])
+                                         ("scale_step", 0.9), ("diagnostics_period_s", 0.0),
+                                         ("backend", "yolo"), ("ssd_score_threshold", 0.0),
+                                         ("ssd_input_width_px", 8)])
 def test_bad_parameters_name_themselves(ros, name, value):
     with pytest.raises(ParameterError, match=f"'{name}'"):
         ros(PeopleDetectorNode, parameter_overrides=[Parameter(name, value=value)])

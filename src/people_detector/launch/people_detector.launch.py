@@ -2,6 +2,7 @@
 
     ros2 launch people_detector people_detector.launch.py source:=/dev/video0
     ros2 launch people_detector people_detector.launch.py source:=walk.mp4 loop:=true
+    ros2 launch people_detector people_detector.launch.py source:=/dev/video0 backend:=hog
 """
 import os
 
@@ -19,11 +20,13 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("loop", default_value="false", description="loop a video file"),
         DeclareLaunchArgument("camera_info_file", default_value=os.path.join(config, "camera_calibration.yaml")),
         DeclareLaunchArgument("publish_debug_image", default_value="true"),
+        DeclareLaunchArgument("backend", default_value="ssd", description="people detector: ssd or hog"),
         Node(package="people_detector", executable="video_source", name="video_source",
              parameters=[os.path.join(config, "video_source.yaml"),
                          {"source": LaunchConfiguration("source"), "loop": LaunchConfiguration("loop"),
                           "camera_info_file": LaunchConfiguration("camera_info_file")}]),
         Node(package="people_detector", executable="people_detector", name="people_detector",
              parameters=[os.path.join(config, "people_detector.yaml"),
-                         {"publish_debug_image": LaunchConfiguration("publish_debug_image")}]),
+                         {"publish_debug_image": LaunchConfiguration("publish_debug_image"),
+                          "backend": LaunchConfiguration("backend")}]),
     ])

@@ -70,7 +70,8 @@ class SsdParams:
 SSD_PARAM_NAMES = tuple(f.name for f in fields(SsdParams))
 SSD_PARAM_DOCS = {
     "model_path": f"frozen SSD graph (.pb); empty = {MODEL_FILE} of the installed {MODEL_DISTRIBUTION} package",
-    "input_width_px": "network input width, px: the frame (or ROI) is resized to input_width_px x input_height_px; "
+    "input_width_px": "network input width, px: the frame (or ROI) is resized to ssd_input_width_px x "
+                      "ssd_input_height_px; "
                       "larger finds smaller people, slower (cost ~ width x height)",
     "input_height_px": "network input height, px (keep width/height near the frame's aspect ratio)",
     "score_threshold": "minimum person score (sigmoid, 0..1) of a published box; lower finds more, "
@@ -124,7 +125,7 @@ def text_graph(model: Path, settings: GraphSettings, cache_dir: Optional[Path] =
             raise ModelError(f"model file '{model}' is not a TensorFlow graph OpenCV can read "
                              f"({_first_line(exc)})") from None
         except GraphError as exc:
-            raise ModelError(f"model file '{model}': {exc}") from None
+            raise ModelError(f"model file '{model}' is not a TF Object Detection API SSD graph ({exc})") from None
     try:
         cached.parent.mkdir(parents=True, exist_ok=True)
         partial = cached.with_suffix(f".{os.getpid()}.tmp")
@@ -136,7 +137,12 @@ def text_graph(model: Path, settings: GraphSettings, cache_dir: Optional[Path] =
 
 
 class SsdDetector:
-    """The SSDLite pedestrian model through cv2.dnn: resize to the input size, one forward pass, boxes."""
+    """The SSDLite pedestrian model through cv2.dnn: resize to the input size, one forward pass, boxes.
+
+    Every frame (or ROI) is resized to the one input size of the settings: besides keeping the
+    cost per frame fixed, that matters to OpenCV's PriorBox layer, which keeps the grid step of the
+    first input shape it ran on. `net` is the cv2.dnn network (its layers can be inspected).
+    """
 
     def __init__(self, params: SsdParams = SsdParams(), cache_dir: Optional[Path] = None) -> None:
         self.params = params
@@ -145,7 +151,7 @@ class SsdDetector:
             raise ModelError(f"model file '{self.model_path}' not found")
         config = text_graph(self.model_path, params.graph_settings(), cache_dir)
         try:
-            self._net = cv2.dnn.readNetFromTensorflow(np.fromfile(self.model_path, np.uint8),
+            self.net = cv2.dnn.readNetFromTensorflow(np.fromfile(self.model_path, np.uint8),
                                                       np.frombuffer(config.encode(), np.uint8))
         except cv2.error as exc:
             raise ModelError(f"model file '{self.model_path}' does not fit the SSD text graph "
@@ -162,8 +168,8 @@ class SsdDetector:
         p = self.params
         blob = cv2.dnn.blobFromImage(image, INPUT_SCALE, (p.input_width_px, p.input_height_px),
                                      (INPUT_MEAN,) * 3, swapRB=True, crop=False)
-        self._net.setInput(blob)
-        rows = self._net.forward().reshape(-1, 7)  # image id, label, score, x0, y0, x1, y1 (0..1)
+        self.net.setInput(blob)
+        rows = self.net.forward().reshape(-1, 7)  # image id, label, score, x0, y0, x1, y1 (0..1)
         rows = rows[rows[:, 2] >= p.score_threshold]
         corners = np.clip(rows[:, 3:7], 0.0, 1.0) * (width, height, width, height)
         boxes = [Box.from_corner(x0 + a, y0 + b, c - a, d - b, float(score))
