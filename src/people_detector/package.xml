@@ -3,7 +3,7 @@
 <package format="3">
   <name>people_detector</name>
   <version>0.1.0</version>
-  <description>Person bounding boxes from camera frames (HOG people detector) published as PointCloud2 detections.</description>
+  <description>Person bounding boxes from camera frames (SSDLite MobileNetV2 pedestrian model via cv2.dnn, or HOG) published as PointCloud2 detections.</description>
   <maintainer email="dev@wsn-fusion.invalid">wsn-fusion developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>

@@ -17,7 +17,7 @@ setup(
     ],
     install_requires=["setuptools", "numpy", "opencv-python-headless>=4.10,<5", "PyYAML"],
     zip_safe=True,
-    description="Person bounding boxes from camera frames (HOG people detector) published as PointCloud2 detections.",
+    description="Person bounding boxes from camera frames (SSDLite MobileNetV2 pedestrian model via cv2.dnn, or HOG) published as PointCloud2 detections.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
