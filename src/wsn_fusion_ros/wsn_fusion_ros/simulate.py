@@ -1,4 +1,5 @@
-"""`simulate`: write a seeded scenario (ranges, detections, camera_info, ground truth) to a bag."""
+"""`simulate`: write a seeded scenario (ranges, detections, camera_info, ground truth) to a bag,
+the fusion params that describe it, and beside them whose each box is (module `identity`)."""
 from __future__ import annotations
 
 import sys
@@ -11,8 +12,9 @@ import yaml
 from people_detector import detections
 
 from . import bagio, cli
+from .identity import identity_rows, write_identity
 from .params import NODE_NAME
-from .simulation import IMAGE_SIZE, SCENARIOS, Scenario, SimulatedRun, simulate
+from .simulation import SCENARIOS, Scenario, SimulatedRun, simulate
 
 T = bagio.TYPESTORE.types
 PROG = "simulate"
@@ -33,12 +35,13 @@ def _range_msg(m: Any) -> Any:
 
 def _camera_info(stamp: float, scenario: Scenario, frame_id: str) -> Any:
     fx, fy, cx, cy = scenario.intrinsics
+    width, height = scenario.image_size
     K = np.array([fx, 0, cx, 0, fy, cy, 0, 0, 1], dtype=float)
     P = np.array([fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0], dtype=float)
     roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
                                                 do_rectify=False)
     return T["sensor_msgs/msg/CameraInfo"](
-        header=header(stamp, frame_id), height=IMAGE_SIZE[1], width=IMAGE_SIZE[0],
+        header=header(stamp, frame_id), height=height, width=width,
         distortion_model="plumb_bob", d=np.array(scenario.distortion, dtype=float), k=K,
         r=np.eye(3).ravel(), p=P, binning_x=0, binning_y=0, roi=roi)
 
@@ -123,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output", "-o", type=Path, required=True, help="bag folder to create")
     parser.add_argument("--params-out", type=Path, help="params YAML to write (default: "
                         "<output>.yaml)")
+    parser.add_argument("--identity-out", type=Path, help="identity CSV to write, whose each box "
+                        "is (default: <output>.identity.csv)")
     args = parser.parse_args(cli.strip_ros_args(sys.argv[1:] if argv is None else argv))
 
     def body() -> None:
@@ -131,9 +136,11 @@ def main(argv: list[str] | None = None) -> int:
         write_bag(run, args.output)
         params_path = args.params_out or args.output.with_suffix(".yaml")
         params_path.write_text(yaml.safe_dump(scenario_params(scenario), sort_keys=False, default_flow_style=None))
+        identity_path = args.identity_out or args.output.with_suffix(".identity.csv")
+        write_identity(identity_path, identity_rows(run.frames, run.identities))
         ranges = sum(len(r) for r in run.ranges.values())
         print(f"wrote {args.output} ({len(run.ranges)} tag(s), {ranges} ranges, {len(run.frames)} "
-              f"frames) and {params_path}")
+              f"frames), {params_path} and {identity_path}")
 
     return cli.run(PROG, body)
 

@@ -7,11 +7,14 @@ paper: a tilted corner camera, a second (untagged) person with more clutter, and
 car with ten tagged passengers walking in and out under a ceiling camera.
 Ranging is sequential over the anchors per tag, Gaussian noise plus positive multipath (NLOS)
 outliers; detections are the projected body centres with pixel noise and lens distortion, misses
-and false positives.
+and false positives. The `crowd` scenario (module `crowd`) brings its own detector model: a
+surveillance camera over a plaza, many untagged walkers, and boxes as a real detector gives them.
+Each run also knows whose each box is (`SimulatedRun.identities`), kept beside the bag.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Callable
 
 import numpy as np
 
@@ -22,7 +25,7 @@ from .params import MAIN_CAMERA
 from .tracker import RangeMeasurement
 
 START_STAMP = 1_700_000_000.0
-IMAGE_SIZE = (640, 480)
+FALSE_POSITIVE = "false_positive"
 
 
 @dataclass(frozen=True)
@@ -30,7 +33,8 @@ class Person:
     """A walker along a polyline, standing at its ends before and after; maybe with a tag.
 
     Present from `appear` to `vanish` (s after the scenario start; None: the whole run), walking
-    from `start_time` at `speed` m/s, weaving sideways by `weave_amplitude` m.
+    from `start_time` at `speed` m/s, weaving sideways by `weave_amplitude` m, standing still at
+    path point `index` for `seconds` for each (index, seconds) of `pauses`.
     """
 
     path: tuple[tuple[float, float], ...]
@@ -42,11 +46,34 @@ class Person:
     weave_amplitude: float = 0.0
     weave_period: float = 6.0
     hand_offset: float = 0.15
+    pauses: tuple[tuple[int, float], ...] = ()
 
     @property
     def walk_duration(self) -> float:
-        """Seconds from the first to the last point of the path."""
-        return float(np.sum(np.linalg.norm(np.diff(self.path, axis=0), axis=1))) / self.speed
+        """Seconds from the first to the last point of the path, pauses included."""
+        return (float(np.sum(np.linalg.norm(np.diff(self.path, axis=0), axis=1))) / self.speed
+                + sum(seconds for _, seconds in self.pauses))
+
+    def arrival(self, index: int) -> float:
+        """Time (s after the scenario start) the person reaches path point `index`."""
+        return (self.start_time + self._distance_to(index) / self.speed
+                + sum(seconds for i, seconds in self.pauses if i < index))
+
+    def _distance_to(self, index: int) -> float:
+        """Path length (m) from the first point to point `index`."""
+        return float(np.sum(np.linalg.norm(np.diff(self.path[:index + 1], axis=0), axis=1)))
+
+    def _walked(self, t: float) -> float:
+        """Distance (m) walked along the path by time t, standing still during the pauses."""
+        elapsed = np.clip(t - self.start_time, 0.0, self.walk_duration)
+        for index, seconds in sorted(self.pauses):
+            reached = self._distance_to(index)
+            if elapsed <= reached / self.speed:
+                break
+            if elapsed <= reached / self.speed + seconds:
+                return reached
+            elapsed -= seconds
+        return elapsed * self.speed
 
     def present(self, t: float) -> bool:
         """Whether the person is in the scene at time t."""
@@ -54,7 +81,7 @@ class Person:
 
     def _segment(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
         """Point on the path at time t, the unit heading there, and the distance walked."""
-        walked = np.clip(t - self.start_time, 0.0, self.walk_duration) * self.speed
+        walked = self._walked(t)
         points = np.asarray(self.path, dtype=float)
         last = len(points) - 2
         for index, (a, b) in enumerate(zip(points[:-1], points[1:])):
@@ -110,6 +137,8 @@ class Scenario:
     camera_measurement: str = "paper"
     extra_cameras: tuple[tuple[str, tuple[float, float, float], tuple[float, float, float]], ...] = ()
     seed: int = 1
+    image_size: tuple[int, int] = (640, 480)
+    detector: Callable[["Scenario", np.random.Generator], "Frames"] | None = None
 
     @property
     def tag_ids(self) -> tuple[str, ...]:
@@ -130,6 +159,15 @@ class Scenario:
         return CameraModel.from_pose([fx, 0, cx, 0, fy, cy, 0, 0, 1], self.distortion, position,
                                      orientation)
 
+    def person_label(self, index: int) -> str:
+        """Whose box: the tag id of a tagged person, `person_<k>` (k = index + 1) of another."""
+        return self.people[index].tag_id or f"person_{index + 1}"
+
+
+# Detector output: frames (stamp s, boxes, optical frame id) and, per frame, whose each box is
+# (a `Scenario.person_label`, `merged:<a>+<b>` for one box over several people, FALSE_POSITIVE).
+Frames = tuple[list[tuple[float, list[Box], str]], list[tuple[str, ...]]]
+
 
 @dataclass
 class SimulatedRun:
@@ -138,6 +176,7 @@ class SimulatedRun:
     scenario: Scenario
     ranges: dict[str, list[RangeMeasurement]] = field(default_factory=dict)
     frames: list[tuple[float, list[Box], str]] = field(default_factory=list)
+    identities: list[tuple[str, ...]] = field(default_factory=list)
     truth: dict[str, list[tuple[float, float, float, float]]] = field(default_factory=dict)
 
 
@@ -224,12 +263,19 @@ def hallway_two_cameras(seed: int = 1) -> Scenario:
                     seed=seed)
 
 
+def _crowd(seed: int) -> Scenario:
+    """The `crowd` scenario; imported here because its module builds on this one."""
+    from .crowd import crowd
+    return crowd(seed)
+
+
 SCENARIOS = {"hallway_away": lambda seed: hallway("away", seed),
              "hallway_towards": lambda seed: hallway("towards", seed),
              "hallway_tilted": hallway_tilted,
              "hallway_two_people": hallway_two_people,
              "hallway_two_cameras": hallway_two_cameras,
-             "car": car}
+             "car": car,
+             "crowd": _crowd}
 
 
 def simulate(scenario: Scenario) -> SimulatedRun:
@@ -239,7 +285,7 @@ def simulate(scenario: Scenario) -> SimulatedRun:
     for person in scenario.people:
         if person.tag_id:
             run.ranges[person.tag_id] = _ranges(scenario, person, rng)
-    run.frames = _frames(scenario, rng)
+    run.frames, run.identities = (scenario.detector or _frames)(scenario, rng)
     for person in scenario.people:
         if person.tag_id:
             run.truth[person.tag_id] = [
@@ -266,17 +312,19 @@ def _ranges(scenario: Scenario, person: Person, rng: np.random.Generator) -> lis
     return ranges
 
 
-def _frames(scenario: Scenario, rng: np.random.Generator) -> list[tuple[float, list[Box], str]]:
-    frames = []
+def _frames(scenario: Scenario, rng: np.random.Generator) -> Frames:
+    """The simple detector model: independent misses, pixel noise, random clutter boxes."""
+    frames, identities = [], []
     for name, _, _ in scenario.cameras():
         camera = scenario.camera(name)
         for t in np.arange(0.0, scenario.duration, 1.0 / scenario.camera_rate):
-            boxes = [box for person in scenario.people
-                     if (box := _person_box(scenario, camera, person, t, rng)) is not None]
+            seen = [(box, scenario.person_label(k)) for k, person in enumerate(scenario.people)
+                    if (box := _person_box(scenario, camera, person, t, rng)) is not None]
             if rng.random() < scenario.false_positive_probability:
-                boxes.append(_clutter_box(rng))
-            frames.append((START_STAMP + t, boxes, f"{name}_optical"))
-    return frames
+                seen.append((_clutter_box(rng, scenario.image_size[0]), FALSE_POSITIVE))
+            frames.append((START_STAMP + t, [box for box, _ in seen], f"{name}_optical"))
+            identities.append(tuple(label for _, label in seen))
+    return frames, identities
 
 
 def _person_box(scenario: Scenario, camera: CameraModel, person: Person, t: float,
@@ -291,14 +339,15 @@ def _person_box(scenario: Scenario, camera: CameraModel, person: Person, t: floa
     height = camera.focal_length * scenario.body_height / depth
     width = 0.4 * height
     u, v = camera.distort(pixel + rng.normal(0.0, scenario.pixel_sigma, 2))
-    inside = (u - width / 2 >= 0 and u + width / 2 <= IMAGE_SIZE[0] and v - height / 2 >= 0
-              and v + height / 2 <= IMAGE_SIZE[1])
+    image_width, image_height = scenario.image_size
+    inside = (u - width / 2 >= 0 and u + width / 2 <= image_width and v - height / 2 >= 0
+              and v + height / 2 <= image_height)
     if not inside or height < scenario.min_box_height:
         return None
     return Box(float(u), float(v), float(width), float(height), float(rng.uniform(0.4, 1.0)))
 
 
-def _clutter_box(rng: np.random.Generator) -> Box:
+def _clutter_box(rng: np.random.Generator, image_width: int) -> Box:
     height = rng.uniform(48.0, 200.0)
-    return Box(float(rng.uniform(40, IMAGE_SIZE[0] - 40)), float(rng.uniform(100, 380)),
+    return Box(float(rng.uniform(40, image_width - 40)), float(rng.uniform(100, 380)),
                float(0.4 * height), float(height), float(rng.uniform(0.1, 0.5)))
