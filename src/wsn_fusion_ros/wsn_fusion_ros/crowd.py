@@ -2,8 +2,8 @@
 detections as a real detector gives them (DESIGN.md §7b).
 
 A plaza 15 m x 8 m (x 0..15, y 0..8) with eight anchors around it 2.5 m high, watched by a camera
-7 m high, 8 m before the near edge, pitched 20 deg down; 480 x 360 px at f = 400 px, so people are
-40-80 px tall. The tagged person crosses the plaza five times and stops once to talk; eleven
+7 m high, 7.5 m before the near edge, pitched 20 deg down; 480 x 360 px at f = 420 px, so people
+are 40-80 px tall (median about 50 px). The tagged person crosses the plaza five times and stops once to talk; eleven
 untagged people are timed around that walk (seeded): one walks beside the tagged person, one
 overtakes, one stops to talk, two cross between the tagged person and the camera, one behind,
 five wander. `DetectorModel` turns the people into boxes: bursty misses, occlusion by nearer people
@@ -78,7 +78,7 @@ class DetectorModel:
             camera = scenario.camera(name)
             spots = self._spots(scenario, camera, rng)
             missing = np.zeros(len(scenario.people), dtype=bool)
-            errors = np.zeros((len(scenario.people), 3))
+            errors = rng.normal(size=(len(scenario.people), 3))
             spot_on = np.zeros(len(spots), dtype=bool)
             for t in np.arange(0.0, scenario.duration, 1.0 / scenario.camera_rate):
                 missing = _markov_step(missing, self.miss_start, self.miss_end, rng)
