@@ -23,7 +23,8 @@ from people_detector.video import VideoReader
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "video-tud-campus"
 VIDEO = DATA / "TUD-Campus.mp4"
-PASSES = 3
+PASSES = 7  # timed passes of each detector; the slow OpenCV-default HOG runs in the first SLOW_PASSES only
+SLOW_PASSES = 3
 THREADS = os.cpu_count() or 1
 SMALL_SCALE = 0.4
 UPSCALE = 2.5  # OpenCV's default HOG sees the small frames upscaled back to about the original size
@@ -45,25 +46,32 @@ def pipeline_pass(detector):
     return boxes, time.perf_counter() - start
 
 
-def timed(runs, frames):
-    """Boxes, best detector-only frames/s and best whole-pipeline frames/s of each detector.
+def timed(runs, frames, slow):
+    """Boxes, best detector-only frames/s, best whole-pipeline frames/s and least CPU ms per frame
+    (this process, all threads; detector only) of each detector.
 
     `runs` maps a name to (detector, frame transform or None); a transformed run (the small-people
-    benchmark) has no whole-pipeline time. Passes interleave the detectors.
+    benchmark) has no whole-pipeline time. Passes interleave the detectors; those named in `slow`
+    take part in the first SLOW_PASSES passes only.
     """
     detect_s = {name: float("inf") for name in runs}
+    cpu_s = dict(detect_s)
     pipeline_s = {name: float("inf") for name, (_, transform) in runs.items() if transform is None}
     boxes = {}
     prepared = {name: [transform(f) for f in frames] if transform else frames for name, (_, transform) in runs.items()}
-    for _ in range(PASSES):
+    for number in range(PASSES):
         for name, (detector, _) in runs.items():
-            start = time.perf_counter()
+            if name in slow and number >= SLOW_PASSES:
+                continue
+            start, cpu = time.perf_counter(), time.process_time()
             boxes[name] = detect_frames(detector, prepared[name])
             detect_s[name] = min(detect_s[name], time.perf_counter() - start)
+            cpu_s[name] = min(cpu_s[name], time.process_time() - cpu)
             if name in pipeline_s:
                 pipeline_s[name] = min(pipeline_s[name], pipeline_pass(detector)[1])
     n = len(frames)
-    return boxes, {k: n / s for k, s in detect_s.items()}, {k: n / s for k, s in pipeline_s.items()}
+    return (boxes, {k: n / s for k, s in detect_s.items()}, {k: n / s for k, s in pipeline_s.items()},
+            {k: 1000.0 * s / n for k, s in cpu_s.items()})
 
 
 def scaled(boxes, factor):
@@ -94,10 +102,10 @@ def input_size_sensitivity(params, frames, truth):
     return results
 
 
-def row(name, score, fps, base_fps, pipeline=None):
+def row(name, score, fps, base_fps, cpu_ms, pipeline=None):
     pipe = f"{pipeline:.1f}" if pipeline is not None else "–"
     return (f"| {name} | {score.precision:.3f} | {score.recall:.3f} | {score.f1:.3f} | {pipe} | {fps:.1f} "
-            f"| {fps / base_fps:.2f} |")
+            f"| {fps / base_fps:.2f} | {cpu_ms:.0f} |")
 
 
 def verdict(ok):
@@ -110,6 +118,7 @@ def main() -> int:
         print(f"{title}\n\nSkipped: {DATA} not present.")
         return 0
     cv2.setNumThreads(THREADS)
+    load_before = os.getloadavg()[0]
     frames = list(VideoReader(str(VIDEO)).frames())
     truth = read_mot(DATA / "gt" / "gt.txt")
     small_truth = scaled(truth, SMALL_SCALE)
@@ -122,7 +131,7 @@ def main() -> int:
             "small default": (DefaultHogDetector(), lambda f: resize(UPSCALE)(resize(SMALL_SCALE)(f)))}
     for detector, _ in runs.values():
         detector.detect(frames[0])  # first-call set-up (network allocation) outside the timing
-    boxes, fps, pipeline = timed(runs, frames)
+    boxes, fps, pipeline, cpu_ms = timed(runs, frames, slow={"default", "small default"})
     scores = {
         "ssd": score_sequence(boxes["ssd"], truth), "tuned": score_sequence(boxes["tuned"], truth),
         "default": score_sequence(boxes["default"], truth),
@@ -131,27 +140,33 @@ def main() -> int:
         "small tuned": score_sequence(boxes["small tuned"], small_truth),
         "small default": score_sequence(scaled(shrunk(boxes["small default"]), 1 / UPSCALE), small_truth)}
     base = fps["default"]
+    load_after = os.getloadavg()[0]
     sensitivity = ", ".join(f"{w}x{h} F1 {f1:.3f}" for (w, h), f1 in input_size_sensitivity(ssd, frames, truth))
-    header = ["| detector | precision | recall | F1 | fps decode → boxes | fps detector | detector fps / HOG default |",
-              "|---|---|---|---|---|---|---|"]
+    header = ["| detector | precision | recall | F1 | fps decode → boxes | fps detector | detector fps / HOG default "
+              "| CPU ms / frame |", "|---|---|---|---|---|---|---|---|"]
     heights = sorted(b.height for v in small_truth.values() for b in v)
     lines = [
         title, "",
         f"Full sequence: {len(frames)} frames {frames[0].shape[1]}x{frames[0].shape[0]}, "
         f"{sum(map(len, truth.values()))} ground-truth people; IoU >= 0.5, greedy one-to-one matching. "
         f"cv2.setNumThreads({THREADS}) (= cores here), OpenCV {cv2.__version__}; fps = best of {PASSES} "
-        "interleaved passes, of the whole pipeline (VideoReader decode -> boxes) and of the detector alone. "
+        f"interleaved passes ({SLOW_PASSES} for OpenCV's default HOG), of the whole pipeline "
+        "(VideoReader decode -> boxes) and of the detector alone; CPU ms / frame = this process's CPU time "
+        "(both threads) per frame, detector alone, least of the passes: less sensitive to other jobs "
+        "than wall time (on two free cores, fps is at most about 2000 / that). 1-minute load average "
+        f"{load_before:.1f} before and {load_after:.1f} after the timed passes (above {THREADS}: other "
+        f"jobs shared the {THREADS} cores). "
         "Reproduce: `python bench/bench_detector.py`; one detector: "
         "`detect_video TUD-Campus.mp4 --gt gt/gt.txt [--backend hog | --opencv-default] --threads 2`.", "",
         *header,
         row(f"**SSD** (people_detector default: SSDLite MobileNetV2, input {ssd.input_width_px}x{ssd.input_height_px}, "
             f"score >= {ssd.score_threshold}, NMS IoU {ssd.nms_iou_threshold})",
-            scores["ssd"], fps["ssd"], base, pipeline["ssd"]),
-        row("HOG tuned (`--backend hog`)", scores["tuned"], fps["tuned"], base, pipeline["tuned"]),
+            scores["ssd"], fps["ssd"], base, cpu_ms["ssd"], pipeline["ssd"]),
+        row("HOG tuned (`--backend hog`)", scores["tuned"], fps["tuned"], base, cpu_ms["tuned"], pipeline["tuned"]),
         row("OpenCV HOG defaults (winStride 8x8, padding 32x32, scale 1.05), raw boxes",
-            scores["default"], fps["default"], base, pipeline["default"]),
+            scores["default"], fps["default"], base, cpu_ms["default"], pipeline["default"]),
         row("OpenCV HOG defaults, boxes shrunk as OpenCV's peopledetect sample",
-            scores["default shrunk"], fps["default"], base, pipeline["default"]),
+            scores["default shrunk"], fps["default"], base, cpu_ms["default"], pipeline["default"]),
         "",
         f"SSD against tuned HOG: F1 {scores['ssd'].f1 / scores['tuned'].f1:.2f}x, detector fps "
         f"{fps['ssd'] / fps['tuned']:.2f}x. Target F1 >= {TARGET_F1} at >= {TARGET_FPS:g} fps decode -> boxes: "
@@ -162,11 +177,12 @@ def main() -> int:
         "small frames (the OpenCV-default row includes its upscaling).", "",
         *header,
         row(f"**SSD** (same settings; the frame is resized to the {ssd.input_width_px}x{ssd.input_height_px} input)",
-            scores["small ssd"], fps["small ssd"], base),
+            scores["small ssd"], fps["small ssd"], base, cpu_ms["small ssd"]),
         row(f"HOG tuned, min_person_height_px {small_hog.min_person_height_px:g} (scaled with the frame: "
-            f"{small_hog.resize_factor:.2f}x upscale)", scores["small tuned"], fps["small tuned"], base),
+            f"{small_hog.resize_factor:.2f}x upscale)", scores["small tuned"], fps["small tuned"], base,
+            cpu_ms["small tuned"]),
         row(f"OpenCV HOG defaults on a {UPSCALE}x upscaled copy, boxes shrunk as the sample",
-            scores["small default"], fps["small default"], base),
+            scores["small default"], fps["small default"], base, cpu_ms["small default"]),
         "",
         f"Target small-people F1 >= {TARGET_SMALL_F1}: {verdict(scores['small ssd'].f1 >= TARGET_SMALL_F1)} "
         f"(SSD F1 {scores['small ssd'].f1 / max(scores['small tuned'].f1, 1e-9):.2f}x tuned HOG's).", "",
