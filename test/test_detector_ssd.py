@@ -192,7 +192,8 @@ def test_corrupt_model_file_names_the_file(tmp_path, content):
 
 @pytest.mark.parametrize("name, value", [("ssd_input_width_px", 16), ("ssd_input_height_px", 300.5),
                                          ("ssd_score_threshold", 1.0), ("ssd_nms_iou_threshold", 0.0),
-                                         ("backend", "yolo"), ("scale_step", 1.0)])
+                                         ("ssd_score_threshold", "high"), ("ssd_model_path", 3),
+                                         ("backend", "yolo"), ("scale_step", 1.0), ("win_stride_px", 2.5)])
 def test_bad_detector_parameters_name_themselves(name, value):
     with pytest.raises(ParameterError, match=f"'{name}'"):
         make_detector({name: value})
@@ -232,6 +233,14 @@ def test_executables_end_with_one_line_naming_a_bad_model(tmp_path, exe, model):
         done = run(exe, str(clip(tmp_path / "clip.avi")), "--params", str(params))
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1 and model in lines[0] and "Traceback" not in done.stderr
+
+
+def test_detect_video_checks_the_settings_of_every_backend(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text("people_detector:\n  ros__parameters:\n    ssd_score_threshold: high\n")
+    for backend in (["--backend", "hog"], ["--opencv-default"]):
+        done = run("detect_video", str(clip(tmp_path / "clip.avi")), "--params", str(params), *backend)
+        assert done.returncode == 2 and "'ssd_score_threshold'" in done.stderr and "Traceback" not in done.stderr
 
 
 def test_detect_video_compares_backends(tmp_path):

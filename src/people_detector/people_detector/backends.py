@@ -29,12 +29,31 @@ DETECTOR_PARAMS: dict[str, tuple[Any, str]] = {
 
 def ssd_params(values: Mapping[str, Any]) -> SsdParams:
     """SSD settings from `ssd_*` parameter values (missing ones take the defaults); checks them."""
-    return SsdParams(**{k: values[SSD_PREFIX + k] for k in SSD_PARAM_NAMES if SSD_PREFIX + k in values})
+    return SsdParams(**{k: _typed(SSD_PREFIX + k, values[SSD_PREFIX + k]) for k in SSD_PARAM_NAMES
+                        if SSD_PREFIX + k in values})
 
 
 def hog_params(values: Mapping[str, Any]) -> HogParams:
     """HOG settings from parameter values (missing ones take the defaults); checks them."""
-    return HogParams(**{k: values[k] for k in _HOG_DEFAULTS if k in values})
+    return HogParams(**{k: _typed(k, values[k]) for k in _HOG_DEFAULTS if k in values})
+
+
+def _typed(name: str, value: Any) -> Any:
+    """`value` if it has the type of the parameter's default (an integer passes for a float)."""
+    default = DETECTOR_PARAMS[name][0]
+    kind = type(default)
+    ok = isinstance(value, kind) and not (isinstance(value, bool) and kind is not bool)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value, ok = float(value), True
+    require(name, ok, f"of type {kind.__name__}", value)
+    return value
+
+
+def check_parameters(values: Mapping[str, Any]) -> tuple[str, SsdParams, HogParams]:
+    """The backend and both backends' settings of `values`; raises ParameterError naming a bad one."""
+    backend = values.get("backend", DEFAULT_BACKEND)
+    require("backend", backend in BACKENDS, " or ".join(repr(b) for b in BACKENDS), backend)
+    return backend, ssd_params(values), hog_params(values)
 
 
 def make_detector(values: Mapping[str, Any]) -> Detector:
@@ -42,7 +61,5 @@ def make_detector(values: Mapping[str, Any]) -> Detector:
 
     Raises ParameterError naming a bad parameter, ModelError naming a missing or unusable model file.
     """
-    backend = values.get("backend", DEFAULT_BACKEND)
-    require("backend", backend in BACKENDS, " or ".join(repr(b) for b in BACKENDS), backend)
-    ssd, hog = ssd_params(values), hog_params(values)
+    backend, ssd, hog = check_parameters(values)
     return SsdDetector(ssd) if backend == "ssd" else HogDetector(hog)

@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 
 from .cli import OneLineParser, fail
-from .backends import BACKENDS, DETECTOR_PARAMS, make_detector
+from .backends import BACKENDS, DETECTOR_PARAMS, check_parameters, make_detector
 from .detector import DefaultHogDetector, Detector, parse_roi
 from .evaluation import read_mot, score_sequence, write_mot_rows
 from .params import ParameterError
@@ -63,11 +63,9 @@ def load_params(path: Path) -> dict[str, Any]:
 def build_detector(values: dict[str, Any], opencv_default: bool) -> Detector:
     """The detector of `values` (see load_params), or OpenCV's default HOG; raises ParameterError, ModelError."""
     if opencv_default:
+        check_parameters(values)
         return DefaultHogDetector()
-    try:
-        return make_detector(values)
-    except TypeError as exc:  # a YAML value of the wrong type, compared against its range
-        raise ParameterError(f"bad detector setting type ({exc})") from None
+    return make_detector(values)
 
 
 def run(frames: Iterable[np.ndarray], detector: Detector, roi: Any, out: TextIO) -> tuple[dict[int, list], float]:
