@@ -21,3 +21,5 @@ fusion_node:
       distortion: [-0.05, 0.01, 0.0, 0.0, 0.0]
       sigma_obj: 0.2
       measurement: pixel
+      track_confirm_frames: 5
+      ambiguity_chi2: 6.0

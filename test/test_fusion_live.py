@@ -14,12 +14,19 @@ ROOT = Path(__file__).resolve().parents[1]
 BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"
 
 
-def run_tracker(tracker, ranges, frames):
-    """Reference: one tracker fed in stamp order (ranges first on equal stamps)."""
+def run_tracker(config, cameras, ranges, frames):
+    """Reference: a fused tracker and its radio-only twin fed in stamp order (ranges first on
+    equal stamps, the twin before the fused tracker); the fused estimates."""
+    twin = TagTracker(dataclasses.replace(config, camera=None), None)
+    tracker = TagTracker(config, cameras, radio=twin)
     events = sorted([(m.stamp, 0, m, "") for m in ranges] + [(s, 1, b, f) for s, b, f in frames],
                     key=lambda e: (e[0], e[1]))
-    estimates = [tracker.add_range(p) if kind == 0 else tracker.add_detections(stamp, p, frame)
-                 for stamp, kind, p, frame in events]
+    estimates = []
+    for stamp, kind, p, frame in events:
+        if kind == 0:
+            twin.add_range(p)
+        estimates.append(tracker.add_range(p) if kind == 0
+                         else tracker.add_detections(stamp, p, frame))
     return [e for e in estimates if e is not None]
 
 
@@ -49,8 +56,8 @@ def _events(data):
 
 def test_reorder_window_restores_stamp_order_and_matches_offline(setup):
     config, data = setup
-    offline = run_tracker(TagTracker(config, camera_models(config, data.camera_infos)),
-                          data.ranges["tag_1"], data.frames)
+    offline = run_tracker(config, camera_models(config, data.camera_infos), data.ranges["tag_1"],
+                          data.frames)
     live = LiveFusion(config, camera_models(config, data.camera_infos), reorder_window=0.05,
                       time_jump=1.0)
     outputs = _feed(live, _events(data), jitter=0.03, rng=np.random.default_rng(2))

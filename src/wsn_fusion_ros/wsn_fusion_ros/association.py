@@ -2,7 +2,8 @@
 
 Each tag's filter scores every usable box by the squared Mahalanobis distance of its camera
 observation; scipy's linear_sum_assignment picks the assignment of least total distance, so a
-box is used for at most one tag, and a pair outside the chi-square gate is never made.
+box is used for at most one tag, and a pair outside the chi-square gate is never made. A tag whose
+box has a rival in its gate that no other tag took, nearly as likely, gets no update (ambiguous).
 """
 from __future__ import annotations
 
@@ -13,34 +14,51 @@ from scipy.optimize import linear_sum_assignment
 
 from people_detector.detections import Box
 
-from . import ekf
+from . import ekf, integrity
+from .image_tracks import FrameTracks
 from .tracker import Estimate, TagTracker
 
 OUTSIDE_GATE = 1e12
 
 
 def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: Sequence[Box],
-                      frame_id: str) -> list[tuple[str, Estimate]]:
-    """Fuse one frame of camera `frame_id` into several tags' filters; returns the updates."""
+                      frame_id: str, tracks: FrameTracks | None = None
+                      ) -> list[tuple[str, Estimate]]:
+    """Fuse one frame of camera `frame_id` into several tags' filters; returns the updates.
+
+    Given the frame's image `tracks`, a tag bound to a track is offered only that track's box,
+    and is updated only once bound (module image_tracks)."""
     active = [(tag, t) for tag, t in trackers.items() if t.accepts_frame(stamp, boxes, frame_id)]
     if not active:
         return []
     cost = np.full((len(active), len(boxes)), OUTSIDE_GATE)
     observations = {}
+    bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
     for row, (_, tracker) in enumerate(active):
         tracker.predict_to(stamp)
-        for d2, column, observation in tracker.camera_candidates(boxes, frame_id):
+        allowed = bindings[row].allowed(tracks.ids) if bindings[row] else None
+        for d2, column, observation in tracker.camera_candidates(boxes, frame_id, allowed):
             if ekf.passes_gate(d2, tracker.camera_gate(observation)):
                 cost[row, column] = d2
                 observations[row, column] = observation
+    pairs = dict((r, c) for r, c in zip(*linear_sum_assignment(cost)) if (r, c) in observations)
+    taken = set(pairs.values())
     updates = []
     assigned = set()
-    for row, column in zip(*linear_sum_assignment(cost)):
-        if (row, column) in observations:
-            tag, tracker = active[row]
-            estimate = tracker.apply_camera(observations[row, column], cost[row, column])
-            updates.append((tag, estimate))
+    for row, (tag, tracker) in enumerate(active):
+        column = pairs.get(row)
+        if column is not None:
             assigned.add(row)
+            rivals = [cost[row, c] for (r, c) in observations if r == row and c not in taken]
+            if integrity.ambiguous(cost[row, column], rivals, tracker.config.camera.ambiguity_chi2):
+                tracker.counts["rejected_detections.ambiguous"] += 1
+                column = None
+        if bindings[row] is not None and not bindings[row].observe(
+                tracks, None if column is None else tracks.ids[column]):
+            continue
+        if column is not None:
+            updates.append((tag, tracker.apply_camera(observations[row, column],
+                                                      cost[row, column])))
     for row, (_, tracker) in enumerate(active):
         if row not in assigned:
             tracker.counts["rejected_detections.unassigned"] += 1

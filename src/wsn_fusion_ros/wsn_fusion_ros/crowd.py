@@ -30,6 +30,9 @@ CROWD_CAMERA_PITCH_DEG = 20.0
 CROWD_INTRINSICS = (420.0, 420.0, 240.0, 180.0)
 CROWD_IMAGE_SIZE = (480, 360)
 CROWD_CAMERA_RATE_HZ = 10.0
+# A crowd needs association over time: image tracks and no update on an ambiguous frame
+# (module image_tracks; README, crowd results).
+CROWD_ASSOCIATION = (("track_confirm_frames", 5), ("ambiguity_chi2", 6.0))
 WANDERERS = 5
 
 
@@ -241,6 +244,7 @@ def crowd(seed: int = 1) -> Scenario:
                     duration=tagged.start_time + tagged.walk_duration + 1.0,
                     intrinsics=CROWD_INTRINSICS, image_size=CROWD_IMAGE_SIZE,
                     camera_rate=CROWD_CAMERA_RATE_HZ, camera_measurement="pixel",
+                    camera_association=CROWD_ASSOCIATION,
                     detector=DetectorModel(), seed=seed)
 
 

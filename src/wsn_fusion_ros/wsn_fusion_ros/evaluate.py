@@ -10,7 +10,8 @@ import numpy as np
 
 from . import cli
 from .evaluation import (BagData, EvaluationError, camera_models, check_anchors, load_bag, metrics,
-                         run_fusion, wrong_assignment_fraction, write_estimates)
+                         right_box_fraction, run_fusion, wrong_assignment_fraction, write_estimates)
+from .identity import read_identity
 from .params import MODES, build_config, load_params_file
 from .plots import sigma_plot, trajectory_plot
 
@@ -19,11 +20,14 @@ BODY_CENTRE_HEIGHT = 0.9  # m, where a person's box centre is, for scoring assig
 METRIC_KEYS = ("rmse_x", "rmse_y", "rmse_2d", "sigma_x_mean", "sigma_y_mean", "nees_mean")
 
 
-def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = None) -> dict:
+def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = None,
+             identity_file: Path | None = None) -> dict:
     """Evaluate a bag; returns the metrics written to output_dir/metrics.json.
 
     One tag: the files go to output_dir. Several: per tag into output_dir/<tag_id>/, and the
-    top-level "fused"/"wsn" metrics are the means over the tags.
+    top-level "fused"/"wsn" metrics are the means over the tags. With the simulator's identity
+    CSV (`identity_file`, default `<bag>.identity.csv` where it exists) the share of camera
+    updates that used the right person's box is scored too.
     """
     flat = load_params_file(params_file)
     if mode:
@@ -42,12 +46,21 @@ def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = 
     result = dict(per_tag[config.tag_ids[0]]) if len(series) == 1 else {
         "fused": _mean(per_tag, "fused"), "wsn": _mean(per_tag, "wsn"), "tags": per_tag}
     result["mode"] = config.mode
+    result["fused_to_wsn_rmse_2d"] = _ratio(result["fused"]["rmse_2d"], result["wsn"]["rmse_2d"])
     result["counts"] = _counts(sum(counts.values(), Counter()), data)
     if cameras:
         result["wrong_assignment_fraction"] = wrong_assignment_fraction(
             series, data.truth, cameras, BODY_CENTRE_HEIGHT)
+        identity_file = identity_file or _beside(bag, ".identity.csv")
+        if identity_file.exists():
+            result["right_box_fraction"] = right_box_fraction(series, read_identity(identity_file))
     (output_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
+
+
+def _beside(bag: Path, suffix: str) -> Path:
+    """`<bag><suffix>` next to a bag folder (or bag file)."""
+    return bag.with_name((bag.stem if bag.is_file() else bag.name) + suffix)
 
 
 def _check(bag: Path, config, flat: dict, data: BagData) -> None:
@@ -91,6 +104,7 @@ def _counts(c: Counter, data: BagData) -> dict:
         "by_reason": {k: v for k, v in sorted(c.items()) if k.startswith("rejected_")},
         "starts": c["starts"],
         "restarts": c["restarts"],
+        "integrity_resets": c["integrity_resets"],
     }
 
 
@@ -103,19 +117,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params-file", type=Path, required=True, help="fusion params YAML")
     parser.add_argument("--output-dir", type=Path, required=True, help="folder for the results")
     parser.add_argument("--mode", choices=MODES, help="override the params file's mode")
+    parser.add_argument("--identity", type=Path, help="the simulator's identity CSV of the boxes, "
+                        "to score the right box per camera update (default: <bag>.identity.csv "
+                        "where it exists)")
     args = parser.parse_args(cli.strip_ros_args(sys.argv[1:] if argv is None else argv))
 
     def body() -> None:
-        result = evaluate(args.bag, args.params_file, args.output_dir, args.mode)
+        if args.identity is not None and not args.identity.exists():
+            raise EvaluationError(f"--identity {args.identity}: no such file")
+        result = evaluate(args.bag, args.params_file, args.output_dir, args.mode, args.identity)
         for name in ("wsn", "fused"):
             m = result[name]
             print(f"{name:5s} " + " ".join(f"{k}={_fmt(m[k])}" for k in
                                            ("rmse_x", "rmse_y", "rmse_2d", "sigma_x_mean", "nees_mean")))
-        if result.get("wrong_assignment_fraction") is not None:
-            print(f"wrong_assignment_fraction={result['wrong_assignment_fraction']:.3f}")
+        print(" ".join(f"{k}={_fmt(result.get(k))}" for k in (
+            "fused_to_wsn_rmse_2d", "wrong_assignment_fraction", "right_box_fraction")
+            if result.get(k) is not None)
+            + f" integrity_resets={result['counts']['integrity_resets']}")
         print(f"wrote {args.output_dir}")
 
     return cli.run(PROG, body)
+
+
+def _ratio(numerator: float | None, denominator: float | None) -> float | None:
+    return None if numerator is None or not denominator else numerator / denominator
 
 
 def _fmt(value: float | None) -> str:

@@ -220,5 +220,17 @@ def wrong_assignment_fraction(series: dict[str, dict[str, list[Estimate]]],
     return wrong / len(used)
 
 
+def right_box_fraction(series: dict[str, dict[str, list[Estimate]]],
+                       identity: dict[tuple[float, str, float, float], str]) -> float | None:
+    """Share of camera updates that used the updated tag's own box, by the simulator's identity
+    of each box (module `identity`); a box over several people or unknown to it counts as wrong."""
+    used = [(tag, e) for tag, s in series.items() for e in s["fused"] if e.box is not None]
+    if not used:
+        return None
+    right = sum(identity.get((e.stamp, e.camera_frame, e.box.u, e.box.v)) == tag
+                for tag, e in used)
+    return right / len(used)
+
+
 def _rms(values: np.ndarray) -> float:
     return float(math.sqrt(np.mean(np.square(values))))

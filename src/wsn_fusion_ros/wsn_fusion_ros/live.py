@@ -19,6 +19,7 @@ from people_detector.detections import Box
 
 from .association import assign_detections
 from .camera import CameraModel
+from .image_tracks import BoxTracker
 from .params import FusionConfig
 from .tracker import Estimate, RangeMeasurement, TagTracker
 
@@ -41,9 +42,12 @@ class LiveFusion:
         self.config = config
         self.reorder_window = reorder_window
         self.time_jump = time_jump
-        self.fused = {tag: TagTracker(config, cameras) for tag in config.tag_ids}
         wsn_config = dataclasses.replace(config, camera=None)
         self.wsn = {tag: TagTracker(wsn_config, None) for tag in config.tag_ids}
+        self.fused = {tag: TagTracker(config, cameras, radio=self.wsn[tag])
+                      for tag in config.tag_ids}
+        self.box_trackers = ({spec.frame_id: BoxTracker(config.camera.track_max_gap)
+                              for spec in config.cameras} if config.camera else {})
         self.counts: Counter[str] = Counter()
         self._queue: list = []
         self._order = itertools.count()
@@ -86,6 +90,8 @@ class LiveFusion:
         self.counts["time_jump_resets"] += 1
         for tracker in [*self.fused.values(), *self.wsn.values()]:
             tracker.reset()
+        for box_tracker in self.box_trackers.values():
+            box_tracker.reset()
         self._queue.clear()
         self.last_applied = self.newest_seen = None
 
@@ -94,16 +100,18 @@ class LiveFusion:
         outputs = []
         if kind == RANGE:
             tag_id, m = payload
-            for name, trackers in (("fused", self.fused), ("wsn", self.wsn)):
+            for name, trackers in (("wsn", self.wsn), ("fused", self.fused)):  # the twin first
                 estimate = trackers[tag_id].add_range(m)
                 if estimate is not None:
                     outputs.append(Output(tag_id, name, estimate))
             return outputs
         frame_id, boxes = payload
+        box_tracker = self.box_trackers.get(frame_id)
+        tracks = box_tracker.update(stamp, boxes) if box_tracker else None
         if len(self.fused) > 1 and self.config.mode == "sequential":
-            updates = assign_detections(self.fused, stamp, boxes, frame_id)
+            updates = assign_detections(self.fused, stamp, boxes, frame_id, tracks)
         else:
-            updates = [(tag_id, tracker.add_detections(stamp, boxes, frame_id))
+            updates = [(tag_id, tracker.add_detections(stamp, boxes, frame_id, tracks))
                        for tag_id, tracker in self.fused.items()]
         return [Output(tag_id, "fused", e) for tag_id, e in updates if e is not None]
 

@@ -82,6 +82,12 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("gate_camera_chi2", float, 10.83, "chi-square gate of a camera measurement (for 1 "
               "dof; a pixel's 2 dof use the same probability; 0 disables; sequential mode)",
               _non_negative),
+    ParamSpec("integrity_chi2", float, 20.0, "the camera may only help: the fused position must "
+              "stay within this chi-square (2 dof) of the radio-only twin's, else it takes the "
+              "twin's state; boxes must pass the camera gate around the twin too, and ranges are "
+              "gated by the twin (0 disables these guards)", _non_negative),
+    ParamSpec("integrity_holdoff", float, 2.0, "seconds the camera is ignored after the fused "
+              "filter was reset to its radio-only twin", _non_negative),
     ParamSpec("reset_after_rejections", int, 30, "consecutive gated ranges that re-start the filter "
               "by multilateration (0 never)", _non_negative),
     ParamSpec("camera.enabled", bool, True, "fuse camera detections (false: ranges only)"),
@@ -101,7 +107,17 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("camera.height_ratio_max", float, 2.0, "a box whose height is off the expected person "
               "height at the predicted depth by more than this factor is ignored (0 disables)",
               _non_negative),
-    ParamSpec("camera.measurement", str, "paper", "paper: back-projected x_obj with H = [1 0 0 0] "
+    ParamSpec("camera.ambiguity_chi2", float, 0.0, "a frame whose best box has a rival within "
+              "this squared Mahalanobis distance of it (likelihood ratio exp(x/2)) is not used "
+              "(0 disables)", _non_negative),
+    ParamSpec("camera.track_confirm_frames", int, 0, "association over time: a tag uses only the "
+              "boxes of one image track, bound after it was the tag's best box in this many frames "
+              "in a row (0: the best box of each frame, no tracks)", _non_negative),
+    ParamSpec("camera.track_release_misses", int, 3, "a tag's image track is released after its "
+              "box failed the gates in this many frames in a row", _positive),
+    ParamSpec("camera.track_max_gap", float, 1.0, "an image track not seen for this long (s) ends",
+              _positive),
+    ParamSpec("camera.measurement", str, "pixel", "paper: back-projected x_obj with H = [1 0 0 0] "
               "(Eq. 18-21); image_plane: component along the image plane, sigma grows with depth; "
               "pixel: the box centre (u, v) with the projection's Jacobian",
               _one_of(CAMERA_MEASUREMENTS)),
@@ -144,6 +160,10 @@ class CameraConfig:
     sigma_pixels: float
     sigma_tag_offset: float
     box_centre_height: float
+    ambiguity_chi2: float = 0.0
+    track_confirm_frames: int = 0
+    track_release_misses: int = 3
+    track_max_gap: float = 1.0
 
 @dataclass(frozen=True)
 class CameraSpec:
@@ -184,6 +204,8 @@ class FusionConfig:
     gate_camera_chi2: float
     reset_after_rejections: int
     camera: CameraConfig | None
+    integrity_chi2: float = 20.0
+    integrity_holdoff: float = 2.0
     cameras: tuple[CameraSpec, ...] = ()
 
 

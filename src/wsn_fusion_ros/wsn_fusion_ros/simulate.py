@@ -103,6 +103,7 @@ def scenario_params(scenario: Scenario, mode: str = "sequential") -> dict:
             "distortion": [float(v) for v in scenario.distortion],
             "sigma_obj": 0.2,
             "measurement": scenario.camera_measurement,
+            **dict(scenario.camera_association),
         },
     }
     if others:

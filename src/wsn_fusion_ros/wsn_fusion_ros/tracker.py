@@ -19,9 +19,10 @@ from numba import njit
 
 from people_detector.detections import Box
 
-from . import ekf, motion
+from . import ekf, integrity, motion
 from .camera import CameraModel
 from .camera_measurement import CameraObservation, observe_box
+from .image_tracks import FrameTracks, TrackBinding
 from .params import FusionConfig
 from .ranges import multilaterate, predicted_range, range_jacobian
 
@@ -79,11 +80,18 @@ class RangeWindow:
 
 
 class TagTracker:
-    """EKF of one tag; `cameras` ({optical frame id: model}) empty makes it the WSN-only twin."""
+    """EKF of one tag; `cameras` ({optical frame id: model}) empty makes it the WSN-only twin.
 
-    def __init__(self, config: FusionConfig, cameras: dict[str, CameraModel] | None) -> None:
+    A fused tracker given its `radio` twin (fed the same ranges first) is kept consistent with
+    it, as module `integrity` describes.
+    """
+
+    def __init__(self, config: FusionConfig, cameras: dict[str, CameraModel] | None,
+                 radio: TagTracker | None = None) -> None:
         self.config = config
         self.cameras = dict(cameras or {}) if config.camera is not None else {}
+        guarded = self.cameras and config.integrity_chi2 > 0.0 and config.mode == "sequential"
+        self.radio = radio if guarded else None
         self.anchors = {k: np.asarray(v, dtype=float) for k, v in config.anchors.items()}
         self.counts: Counter[str] = Counter()
         self.range_window = RangeWindow(config.window_size)
@@ -100,6 +108,9 @@ class TagTracker:
         self.recent_ranges.clear()
         self.pending_boxes: tuple[str, list[Box]] | None = None
         self.consecutive_rejections = 0
+        self.range_verdict = "none"  # of the last range: rejected, buffered, accepted or gated
+        self.camera_held_until = -math.inf
+        self.bindings: dict[str, TrackBinding] = {}
 
     @property
     def initialised(self) -> bool:
@@ -119,22 +130,29 @@ class TagTracker:
         reason = self._range_problem(m)
         if reason:
             self.counts[f"rejected_ranges.{reason}"] += 1
+            self.range_verdict = "rejected"
             return None
         self.counts["ranges"] += 1
         self.recent_ranges.append(m)
+        self.range_verdict = "accepted"
         if not self.initialised:
             self.startup_ranges.append(m)
-            return self._try_start(m.stamp)
+            started = self._try_start(m.stamp)
+            self.range_verdict = "buffered" if started is None else "accepted"
+            return started
         if self.config.mode == "paper":
             self._add_to_window(m)
-            return self._paper_cycle(m.stamp)
-        return self._sequential_range(m)
+            return self._keep_integrity(self._paper_cycle(m.stamp))
+        return self._keep_integrity(self._sequential_range(m))
 
-    def add_detections(self, stamp: float, boxes: Sequence[Box], frame_id: str) -> Estimate | None:
+    def add_detections(self, stamp: float, boxes: Sequence[Box], frame_id: str,
+                       tracks: FrameTracks | None = None) -> Estimate | None:
         """Feed one processed camera frame (possibly empty); returns an estimate if it was used.
 
-        With one tag the box used is the usable one nearest the predicted tag (Mahalanobis);
-        association.assign_detections shares boxes out among several tags instead.
+        With one tag the box used is the usable one nearest the predicted tag (Mahalanobis),
+        unambiguous and, given the frame's image `tracks` (sequential mode), of the tag's bound
+        track (module image_tracks); association.assign_detections shares boxes out among
+        several tags instead.
         """
         if not self.accepts_frame(stamp, boxes, frame_id):
             return None
@@ -142,11 +160,35 @@ class TagTracker:
             self.pending_boxes = (frame_id, list(boxes))
             return None
         self.predict_to(stamp)
-        candidates = self.camera_candidates(boxes, frame_id)
+        binding = self.binding(frame_id, tracks)
+        allowed = binding.allowed(tracks.ids) if binding else None
+        chosen = self._unambiguous_best(self.camera_candidates(boxes, frame_id, allowed))
+        if binding is not None and not binding.observe(
+                tracks, None if chosen is None else tracks.ids[chosen[1]]):
+            return None
+        return None if chosen is None else self.apply_camera(chosen[2], chosen[0])
+
+    def binding(self, frame_id: str, tracks: FrameTracks | None) -> TrackBinding | None:
+        """The tag's image-track binding for a camera (None without tracks or when disabled)."""
+        camera = self.config.camera
+        if tracks is None or not camera.track_confirm_frames:
+            return None
+        if frame_id not in self.bindings:
+            self.bindings[frame_id] = TrackBinding(camera.track_confirm_frames,
+                                                   camera.track_release_misses)
+        return self.bindings[frame_id]
+
+    def _unambiguous_best(self, candidates: list[tuple[float, int, CameraObservation]]
+                          ) -> tuple[float, int, CameraObservation] | None:
+        """The candidate nearest the prediction, unless a rival inside the gate is nearly as near."""
         if not candidates:
             return None
-        distance_squared, _, observation = min(candidates, key=lambda c: c[0])
-        return self.apply_camera(observation, distance_squared)
+        candidates = sorted(candidates, key=lambda c: c[0])
+        rivals = [d2 for d2, _, o in candidates[1:] if ekf.passes_gate(d2, self.camera_gate(o))]
+        if integrity.ambiguous(candidates[0][0], rivals, self.config.camera.ambiguity_chi2):
+            self.counts["rejected_detections.ambiguous"] += 1
+            return None
+        return candidates[0]
 
     def accepts_frame(self, stamp: float, boxes: Sequence[Box], frame_id: str) -> bool:
         """Count the frame; True when it can update this filter (camera, boxes, state, order)."""
@@ -162,17 +204,31 @@ class TagTracker:
         if stamp < self.stamp:
             self.counts["rejected_detections.out_of_order"] += 1
             return False
+        if stamp < self.camera_held_until:
+            self.counts["rejected_detections.integrity_holdoff"] += 1
+            return False
         return True
 
-    def camera_candidates(self, boxes: Sequence[Box], frame_id: str
+    def camera_candidates(self, boxes: Sequence[Box], frame_id: str,
+                          allowed: Sequence[bool] | None = None
                           ) -> list[tuple[float, int, CameraObservation]]:
-        """(squared Mahalanobis distance, box index, observation) of each usable box of a camera."""
+        """(squared Mahalanobis distance, box index, observation) of each usable box of a camera
+        (of the `allowed` ones, if given); with a radio twin, only the boxes that pass the camera
+        gate around the twin too."""
         candidates = []
+        twin = self.radio.predicted(self.stamp) if self.radio is not None else None
         for index, box in enumerate(boxes):
+            if allowed is not None and not allowed[index]:
+                continue
             observation = observe_box(box, self.x, self.cameras[frame_id], self.config.camera,
                                       self.config.tag_height, frame_id)
             if isinstance(observation, str):
                 self.counts[f"rejected_detections.{observation}"] += 1
+                continue
+            if twin is not None and not integrity.box_agrees_with_radio(
+                    box, twin.x, twin.P, self.cameras[frame_id], self.config.camera,
+                    self.config.tag_height, self.config.gate_camera_chi2):
+                self.counts["rejected_detections.radio_disagrees"] += 1
                 continue
             d2 = ekf.mahalanobis_squared(
                 observation.innovation, ekf.innovation_covariance(self.P, observation.H, observation.R))
@@ -196,7 +252,22 @@ class TagTracker:
             self.x, self.P = ekf.update(self.x, self.P, observation.innovation, observation.H,
                                         observation.R)
         self.counts["camera_updates"] += 1
-        return self._estimate(observation)
+        return self._keep_integrity(self._estimate(observation))
+
+    def _keep_integrity(self, estimate: Estimate | None) -> Estimate | None:
+        """After an update: a fused position inconsistent with the radio twin's is replaced by
+        the twin's state, and the camera is ignored for `integrity_holdoff` seconds."""
+        if estimate is None or self.radio is None or not self.radio.initialised:
+            return estimate
+        twin = self.radio.predicted(self.stamp)
+        if integrity.twin_distance_squared(self.x, twin.x, twin.P) <= self.config.integrity_chi2:
+            return estimate
+        self.counts["integrity_resets"] += 1
+        self.x, self.P, self.stamp = twin.x, twin.P, twin.stamp
+        self.camera_held_until = self.stamp + self.config.integrity_holdoff
+        for binding in self.bindings.values():  # the camera led the filter astray
+            binding.reset()
+        return self._estimate()
 
     def _range_problem(self, m: RangeMeasurement) -> str | None:
         if m.anchor_id not in self.anchors:
@@ -248,13 +319,23 @@ class TagTracker:
             self.stamp = stamp
 
     def _sequential_range(self, m: RangeMeasurement) -> Estimate | None:
+        """One range at its stamp, gated; a fused filter with a radio twin takes the twin's
+        verdict instead, so a camera-confident state cannot refuse the ranges that contradict it."""
         cfg = self.config
+        gate = cfg.gate_range_chi2
+        if self.radio is not None and self.radio.range_verdict in ("accepted", "gated"):
+            if self.radio.range_verdict == "gated":
+                self.counts["rejected_ranges.gated_by_radio"] += 1
+                self.range_verdict = "gated"
+                return None
+            gate = 0.0
         self.x, self.P, accepted = _range_step(
             self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.anchors[m.anchor_id],
-            m.distance, self._variance(m), cfg.tag_height, cfg.gate_range_chi2)
+            m.distance, self._variance(m), cfg.tag_height, gate)
         self.stamp = m.stamp
         if not accepted:
             self.counts["rejected_ranges.gated"] += 1
+            self.range_verdict = "gated"
             return self._after_rejection()
         self.consecutive_rejections = 0
         return self._estimate()
@@ -280,8 +361,9 @@ class TagTracker:
         observation = None
         if self.pending_boxes:
             self.predict_to(stamp)
-            candidates = self.camera_candidates(self.pending_boxes[1], self.pending_boxes[0])
-            observation = min(candidates, key=lambda c: c[0])[2] if candidates else None
+            chosen = self._unambiguous_best(self.camera_candidates(self.pending_boxes[1],
+                                                                   self.pending_boxes[0]))
+            observation = None if chosen is None else chosen[2]
             self.pending_boxes = None
         if observation is None:
             camera = NO_CAMERA_ROWS

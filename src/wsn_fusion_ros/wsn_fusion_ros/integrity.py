@@ -1,0 +1,54 @@
+"""The camera may only help (DESIGN.md §6): the fused filter checked against its radio-only twin.
+
+In a crowd the camera's box can belong to somebody else. A fused filter that took it becomes
+confident in the wrong place and, gating against its own state, would then refuse the very ranges
+that contradict it. Three guards keep it honest, each against the WSN-only twin that sees the
+same ranges and no camera (so no box can pull it away):
+- a box is used only where the twin agrees it may be the tag (`box_agrees_with_radio`);
+- a frame whose best box has a rival of nearly the same likelihood gives no update (`ambiguous`);
+- after every update the fused position must stay consistent with the twin's
+  (`twin_distance_squared` within the integrity gate); when it does not, the fused filter takes
+  the twin's state and ignores the camera for a hold-off time (the tracker counts the event).
+The tracker also takes the twin's verdict on each range instead of gating it itself.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from people_detector.detections import Box
+
+from . import ekf
+from .camera import CameraModel
+from .camera_measurement import observe_box
+from .params import CameraConfig
+
+
+def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.ndarray) -> float:
+    """Squared Mahalanobis distance (2 dof) of the fused position from the twin's, in the twin's
+    position covariance: the twin's error spread is what the difference may show when the fused
+    estimate is right (a conservative stand-in for the covariance of the difference)."""
+    dx, dy = fused_x[0] - twin_x[0], fused_x[2] - twin_x[2]
+    a, b, c = twin_P[0, 0], twin_P[0, 2], twin_P[2, 2]
+    determinant = a * c - b * b
+    if determinant <= 0.0:
+        return 0.0
+    return float((c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / determinant)
+
+
+def box_agrees_with_radio(box: Box, twin_x: np.ndarray, twin_P: np.ndarray, camera: CameraModel,
+                          config: CameraConfig, tag_height: float, gate_1dof: float) -> bool:
+    """Whether the box passes the camera gate around the twin's prediction (same measurement)."""
+    observation = observe_box(box, twin_x, camera, config, tag_height)
+    if isinstance(observation, str):
+        return False
+    d2 = ekf.mahalanobis_squared(observation.innovation, ekf.innovation_covariance(
+        twin_P, observation.H, observation.R))
+    return ekf.passes_gate(d2, ekf.gate_for_dof(gate_1dof, observation.dof))
+
+
+def ambiguous(best: float, rivals: Sequence[float], margin_chi2: float) -> bool:
+    """True when a rival box's squared distance is within `margin_chi2` of the best one's: the
+    likelihood ratio exp(margin / 2) that would tell them apart is not there (0 disables)."""
+    return margin_chi2 > 0.0 and any(d2 - best < margin_chi2 for d2 in rivals)
