@@ -1,0 +1,146 @@
+"""The camera may only help: the fused filter kept honest by its radio-only twin, in crowds."""
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from people_detector.detections import Box
+from wsn_fusion_ros import integrity
+from wsn_fusion_ros.evaluate import evaluate
+from wsn_fusion_ros.evaluation import camera_models
+from wsn_fusion_ros.image_tracks import BoxTracker, FrameTracks, TrackBinding
+from wsn_fusion_ros.params import build_config
+from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
+
+ROOT = Path(__file__).resolve().parents[1]
+ANCHORS = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0], "anchors.c": [0.0, 8.0, 2.0],
+           "anchors.d": [4.0, 8.0, 2.0]}
+CAMERA = {"camera.position": [2.0, -1.0, 1.0], "camera.orientation": [0.7071068, 0.0, 0.0, -0.7071068],
+          "camera.measurement": "pixel", "camera.box_centre_height": 1.0}
+
+
+def twins(**settings):
+    """A fused tracker and its radio-only twin, both started at (2, 5) with the same state."""
+    config = build_config({**ANCHORS, **CAMERA, "start": "fixed", "initial_position": [2.0, 5.0],
+                           **settings})
+    twin = TagTracker(dataclasses.replace(config, camera=None), None)
+    fused = TagTracker(config, camera_models(config, {}), radio=twin)
+    for tracker in (twin, fused):
+        tracker.add_range(RangeMeasurement(10.0, "a", float(np.hypot(np.hypot(2, 5), 1)), 0.01))
+    return config, twin, fused
+
+
+def person_box(camera, x, y):
+    pixel, lam = camera.project(np.array([x, y, 1.0]))
+    return Box(*camera.distort(pixel), 0.4 * 500 * 1.75 / lam, 500 * 1.75 / lam, 0.9)
+
+
+def test_twin_distance_is_the_position_mahalanobis_distance():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        a = rng.normal(size=(4, 4))
+        P = a @ a.T + np.eye(4)
+        fused, twin = rng.normal(size=4), rng.normal(size=4)
+        d = (fused - twin)[[0, 2]]
+        expected = d @ np.linalg.solve(P[np.ix_([0, 2], [0, 2])], d)
+        assert integrity.twin_distance_squared(fused, twin, P) == pytest.approx(expected)
+
+
+def test_ambiguous_only_when_a_rival_is_within_the_margin():
+    assert integrity.ambiguous(1.0, [3.0], 6.0)
+    assert not integrity.ambiguous(1.0, [7.5], 6.0)
+    assert not integrity.ambiguous(1.0, [], 6.0)
+    assert not integrity.ambiguous(1.0, [1.0], 0.0)  # disabled
+
+
+def test_a_camera_confident_wrong_state_is_reset_to_the_twin_and_the_camera_held_off():
+    config, twin, fused = twins()
+    # the fused filter was talked into another person 1.5 m away, and is sure of it
+    fused.x = np.array([3.5, 0.0, 5.0, 0.0])
+    fused.P = np.diag([0.01, 0.1, 0.01, 0.1])
+    twin.P = np.diag([0.09, 0.1, 0.09, 0.1])
+    truth_range = float(np.linalg.norm([2.0 - 4.0, 5.0, 1.0 - 2.0]))
+    twin.add_range(RangeMeasurement(10.1, "b", truth_range, 0.01))
+    estimate = fused.add_range(RangeMeasurement(10.1, "b", truth_range, 0.01))
+    assert fused.counts["integrity_resets"] == 1
+    assert estimate is not None and np.allclose(fused.x, twin.x)
+    camera = fused.cameras["camera_optical"]
+    assert fused.add_detections(10.2, [person_box(camera, 2.0, 5.0)], "camera_optical") is None
+    assert fused.counts["rejected_detections.integrity_holdoff"] == 1
+
+
+def test_ranges_the_twin_accepts_are_not_gated_away_by_a_confident_fused_state():
+    config, twin, fused = twins(integrity_chi2=1e9)  # only the range verdict acts here
+    fused.x = np.array([3.2, 0.0, 5.0, 0.0])
+    fused.P = np.diag([1e-4, 0.1, 1e-4, 0.1])
+    twin.P = np.diag([0.25, 0.1, 0.25, 0.1])
+    truth_range = float(np.linalg.norm([2.0, 5.0, 1.0 - 2.0]))  # to anchor a at the origin
+    twin.add_range(RangeMeasurement(10.1, "a", truth_range, 0.01))
+    alone = TagTracker(fused.config, fused.cameras)  # the same state gating for itself
+    alone.x, alone.P, alone.stamp = fused.x, fused.P, fused.stamp
+    assert alone.add_range(RangeMeasurement(10.1, "a", truth_range, 0.01)) is None
+    assert fused.add_range(RangeMeasurement(10.1, "a", truth_range, 0.01)) is not None
+    assert fused.x[0] < 3.2  # pulled back towards the truth at x = 2
+
+
+def test_a_neighbours_box_the_radio_rules_out_is_not_used():
+    config, twin, fused = twins()
+    twin.P = np.diag([0.01, 0.1, 0.01, 0.1])  # the radio is sure the tag is at (2, 5)
+    fused.P = np.diag([1.0, 0.1, 1.0, 0.1])
+    camera = fused.cameras["camera_optical"]
+    assert fused.add_detections(10.1, [person_box(camera, 3.2, 5.0)], "camera_optical") is None
+    assert fused.counts["rejected_detections.radio_disagrees"] == 1
+
+
+def test_box_tracker_keeps_a_walker_through_misses_and_apart_from_a_neighbour():
+    tracker = BoxTracker(max_gap_s=1.0)
+    walker = [Box(100.0 + 5.0 * k, 200.0, 20.0, 50.0) for k in range(12)]
+    neighbour = [Box(140.0 - 5.0 * k, 200.0, 20.0, 50.0) for k in range(12)]
+    ids = []
+    for k in range(12):
+        boxes = [neighbour[k]] + ([] if k in (4, 5, 6) else [walker[k]])  # walker hidden 3 frames
+        ids.append(tracker.update(0.1 * k, boxes).ids)
+    walker_ids = {frame[-1] for k, frame in enumerate(ids) if k not in (4, 5, 6)}
+    neighbour_ids = {frame[0] for frame in ids}
+    assert len(walker_ids) == 1 and len(neighbour_ids) == 1 and walker_ids != neighbour_ids
+    later = tracker.update(3.0, [walker[-1]])  # seen again after the gap: a new track
+    assert later.ids[0] not in walker_ids | neighbour_ids
+
+
+def test_binding_waits_out_a_missed_person_instead_of_taking_the_neighbour():
+    binding = TrackBinding(confirm_frames=2, release_misses=2)
+    both = FrameTracks([1, 2], frozenset({1, 2}))
+    assert not binding.observe(both, 1)  # first frame of the streak
+    assert binding.observe(both, 1)  # bound to track 1
+    hidden = FrameTracks([2], frozenset({1, 2}))  # track 1's person missed, track 2 in view
+    assert binding.allowed(hidden.ids) == [False]
+    assert not binding.observe(hidden, None) and binding.track == 1  # waits, keeps the binding
+    assert not binding.observe(both, None) and not binding.observe(both, None)  # fails the gates
+    assert binding.track is None  # released after two failures in a row
+
+
+def test_tracks_stop_the_neighbour_being_used_while_the_tagged_person_is_hidden():
+    config, twin, fused = twins(**{"camera.track_confirm_frames": 2})
+    fused.P = twin.P = np.diag([0.3, 0.1, 0.3, 0.1])
+    camera = fused.cameras["camera_optical"]
+    tagged, neighbour = person_box(camera, 2.0, 5.0), person_box(camera, 2.6, 5.0)
+    frames = [FrameTracks([1, 2], frozenset({1, 2}))] * 3 + [FrameTracks([2], frozenset({1, 2}))]
+    used = []
+    for k, tracks in enumerate(frames):
+        boxes = [tagged, neighbour] if len(tracks.ids) == 2 else [neighbour]
+        estimate = fused.add_detections(10.1 + 0.1 * k, boxes, "camera_optical", tracks)
+        used.append(None if estimate is None else estimate.box)
+    assert used[1:3] == [tagged, tagged]
+    assert used[3] is None  # the neighbour's box alone in view is not taken for the tag
+    untracked = twins()[2]
+    untracked.P = np.diag([0.3, 0.1, 0.3, 0.1])
+    assert untracked.add_detections(10.1, [neighbour], "camera_optical").box == neighbour
+
+
+def test_crowd_bag_fused_no_worse_than_radio_and_scored_by_identity(tmp_path):
+    result = evaluate(ROOT / "bags" / "crowd", ROOT / "bags" / "crowd.yaml", tmp_path)
+    assert result["fused_to_wsn_rmse_2d"] <= 1.05
+    assert 0.6 < result["right_box_fraction"] <= 1.0
+    assert result["counts"]["by_reason"].get("rejected_ranges.gated", 0) == 0  # the twin gates
+    assert "integrity_resets" in result["counts"]
