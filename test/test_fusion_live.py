@@ -76,7 +76,7 @@ def test_without_window_late_measurements_are_dropped_and_counted(setup):
     assert live.counts["dropped_late"] > 0
 
 
-def test_time_jump_back_resets_filters():
+def _started_live():
     config = build_config({"anchors.a": [0, 0, 2], "anchors.b": [3, 0, 2], "anchors.c": [0, 4, 2],
                            "camera.enabled": False, "start_ranges": 3})
     live = LiveFusion(config, None, reorder_window=0.0, time_jump=1.0)
@@ -84,10 +84,54 @@ def test_time_jump_back_resets_filters():
         for anchor in "abc":
             live.add_range("tag_1", RangeMeasurement(t, anchor, 2.0, 0.01), t)
     assert live.fused["tag_1"].initialised
-    live.add_range("tag_1", RangeMeasurement(50.0, "a", 2.0, 0.01), 101.5)
+    return live
+
+
+def test_one_mis_stamped_range_is_rejected_not_a_time_jump():
+    live = _started_live()
+    for stamp, arrival in ((50.0, 101.05), (3700.0, 101.1), (0.0, 101.15)):  # back, ahead, at 0
+        live.add_range("tag_1", RangeMeasurement(stamp, "a", 2.0, 0.01), arrival)
+    assert live.counts["rejected_ranges.stamp_stale"] == 2
+    assert live.counts["rejected_ranges.stamp_future"] == 1
+    assert live.counts["time_jump_resets"] == 0 and live.fused["tag_1"].initialised
+    assert live.add_range("tag_1", RangeMeasurement(101.2, "b", 2.0, 0.01), 101.2)
+
+
+def test_a_steady_clock_offset_is_learned_and_reported_not_rejected():
+    config = build_config({"anchors.a": [0, 0, 2], "anchors.b": [3, 0, 2], "anchors.c": [0, 4, 2],
+                           "camera.enabled": False, "start_ranges": 3})
+    live = LiveFusion(config, None, reorder_window=0.0, time_jump=1.0)
+    for k in range(30):  # a device clock 30 s behind the node's, from the start
+        t = 100.0 + 0.1 * k
+        live.add_range("tag_1", RangeMeasurement(t, "abc"[k % 3], 2.0, 0.01), t, clock=t + 30.0)
+    assert live.stamps.offsets()["tags/tag_1/ranges"] == pytest.approx(30.0)
+    assert live.fused["tag_1"].counts["ranges"] == 30
+    assert not any(k.startswith("rejected") for k in live.counts)
+    assert live.counts["time_jump_resets"] == 0
+
+
+def test_a_source_clock_that_steps_back_restarts_the_filters():
+    live = _started_live()
+    for k in range(12):  # a looped bag on wall time: every stamp now 50 s earlier
+        live.add_range("tag_1", RangeMeasurement(51.0 + 0.1 * k, "abc"[k % 3], 2.0, 0.01),
+                       101.0 + 0.1 * k)
+    assert live.counts["time_jump_resets"] == 1
+    assert 0 < live.counts["rejected_ranges.stamp_stale"] < 12
+    assert live.fused["tag_1"].initialised  # started again on the new stamps
+
+
+def test_the_node_clock_going_back_restarts_the_filters():
+    live = _started_live()
+    live.add_range("tag_1", RangeMeasurement(101.0, "a", 2.0, 0.01), 101.0, clock=10.0)
     assert live.counts["time_jump_resets"] == 1
     assert not live.fused["tag_1"].initialised
-    assert live.counts["dropped_late"] == 0
+
+
+def test_a_range_longer_than_the_site_allows_is_implausible():
+    live = _started_live()
+    assert live.max_range == pytest.approx(5.0 + 10.0)
+    assert live.add_range("tag_1", RangeMeasurement(101.1, "a", 16.0, 0.01), 101.1) == []
+    assert live.counts["rejected_ranges.implausible"] == 1
 
 
 def test_predicted_output_moves_with_velocity_and_leaves_filter_alone():

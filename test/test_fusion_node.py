@@ -10,6 +10,8 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, PointCloud2, Range
@@ -137,6 +139,26 @@ def test_bad_ranges_are_rejected_with_reasons_and_tracking_continues(graph):
     assert fusion.fusion.counts["dropped_late"] == 1
     last = poses[-1].pose.pose.position
     assert abs(last.x - 1.2) < 0.3 and abs(last.y - 6.0) < 0.3
+
+
+def test_runtime_parameter_changes_from_the_domain_are_refused(graph):
+    executor, fusion, peer = graph("-p", "reorder_window:=0.0")
+    client = peer.create_client(SetParameters, "/fusion_node/set_parameters")
+    spin_for(executor, 0.2)
+    assert client.service_is_ready()
+    changes = [ParameterMsg(name="mode", value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                               string_value="paper")),
+               ParameterMsg(name="gate_range_chi2", value=ParameterValue(
+                   type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0))]
+    future = client.call_async(SetParameters.Request(parameters=changes))
+    end = time.monotonic() + 5.0
+    while not future.done() and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    results = future.result().results
+    assert [r.successful for r in results] == [False, False]
+    assert results[0].reason.startswith("mode: fusion_node applies parameters at start-up only")
+    assert fusion.get_parameter("mode").value == "sequential"
+    assert fusion.config.mode == "sequential" and fusion.counts["rejected_parameter_changes"] == 2
 
 
 def test_bad_parameter_stops_with_one_line(tmp_path):

@@ -105,6 +105,7 @@ def _counts(c: Counter, data: BagData) -> dict:
         "starts": c["starts"],
         "restarts": c["restarts"],
         "integrity_resets": c["integrity_resets"],
+        "time_jump_resets": c["time_jump_resets"],
     }
 
 

@@ -43,6 +43,8 @@ class BagData:
     camera_infos: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
     truth: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
     malformed_detections: int = 0
+    range_log_times: dict[str, list[float]] = field(default_factory=dict)  # s, per range
+    frame_log_times: list[float] = field(default_factory=list)  # s, per frame
 
 
 def ranges_topic(tag_id: str) -> str:
@@ -60,7 +62,8 @@ def load_bag(path: str | Path, tag_ids: Sequence[str]) -> BagData:
     Detections are every `<camera>/detections` PointCloud2, known by their frame_id; ground truth
     is `ground_truth/pose` for a single tag, `tags/<tag_id>/ground_truth/pose` for each of several.
     """
-    data = BagData(ranges={tag: [] for tag in tag_ids}, truth={tag: [] for tag in tag_ids})
+    data = BagData(ranges={tag: [] for tag in tag_ids}, truth={tag: [] for tag in tag_ids},
+                   range_log_times={tag: [] for tag in tag_ids})
     ranges_of = {_relative(ranges_topic(tag)): tag for tag in tag_ids}
     truth_of = {f"tags/{tag}/{TRUTH_TOPIC}": tag for tag in tag_ids}
     if len(tag_ids) == 1:
@@ -69,8 +72,10 @@ def load_bag(path: str | Path, tag_ids: Sequence[str]) -> BagData:
         topic = _relative(message.topic)
         if topic in ranges_of and message.msgtype == RANGE_TYPE:
             data.ranges[ranges_of[topic]].append(range_from_msg(message.msg))
+            data.range_log_times[ranges_of[topic]].append(message.log_time_ns * 1e-9)
         elif topic.endswith("detections") and message.msgtype == DETECTIONS_TYPE:
-            _add_frame(data, message.msg)
+            if _add_frame(data, message.msg):
+                data.frame_log_times.append(message.log_time_ns * 1e-9)
         elif topic.endswith("camera_info") and message.msgtype == CAMERA_INFO_TYPE:
             data.camera_infos.setdefault(message.msg.header.frame_id,
                                          (list(message.msg.k), list(message.msg.d)))
@@ -86,31 +91,43 @@ def range_from_msg(msg: Any) -> RangeMeasurement:
                             float(msg.range), float(msg.variance))
 
 
-def _add_frame(data: BagData, cloud: Any) -> None:
+def _add_frame(data: BagData, cloud: Any) -> bool:
     try:
         data.frames.append((bagio.stamp_seconds(cloud.header), decode(cloud),
                             cloud.header.frame_id))
+        return True
     except DetectionsFormatError:
         data.malformed_detections += 1
+        return False
 
 
 def run_fusion(config: FusionConfig, cameras: dict[str, CameraModel], data: BagData
                ) -> tuple[dict[str, dict[str, list[Estimate]]], dict[str, Counter]]:
-    """The live loop (LiveFusion) over the bag in stamp order.
+    """The live loop (LiveFusion) over the bag in stamp order, the bag's log time as the clock
+    that stamps are judged against.
 
-    Returns {tag: {"fused": [...], "wsn": [...]}} and each tag's fused-filter counts.
+    Returns {tag: {"fused": [...], "wsn": [...]}} and each tag's fused-filter counts, with the
+    live loop's own (stamp and plausibility rejections, resets) under "live".
     """
     fusion = LiveFusion(config, cameras, reorder_window=0.0, time_jump=math.inf)
-    events = [(m.stamp, 0, tag, m) for tag, ranges in data.ranges.items() for m in ranges]
-    events += [(stamp, 1, frame_id, boxes) for stamp, boxes, frame_id in data.frames]
+    events = [(m.stamp, 0, tag, m, _log_time(data.range_log_times.get(tag, []), i, m.stamp))
+              for tag, ranges in data.ranges.items() for i, m in enumerate(ranges)]
+    events += [(stamp, 1, frame_id, boxes, _log_time(data.frame_log_times, i, stamp))
+               for i, (stamp, boxes, frame_id) in enumerate(data.frames)]
     events.sort(key=lambda e: (e[0], e[1]))
     series = {tag: {"wsn": [], "fused": []} for tag in config.tag_ids}
-    for stamp, kind, tag, payload in events:
-        outputs = (fusion.add_range(tag, payload, stamp) if kind == 0
-                   else fusion.add_detections(stamp, payload, stamp, tag))
+    for stamp, kind, tag, payload, clock in events:
+        outputs = (fusion.add_range(tag, payload, stamp, clock) if kind == 0
+                   else fusion.add_detections(stamp, payload, stamp, tag, clock))
         for output in outputs:
             series[output.tag_id][output.filter].append(output.estimate)
-    return series, {tag: fusion.fused[tag].counts for tag in config.tag_ids}
+    return series, {**{tag: fusion.fused[tag].counts for tag in config.tag_ids},
+                    "live": fusion.counts}
+
+
+def _log_time(times: Sequence[float], index: int, stamp: float) -> float:
+    """A message's log time (s), or its stamp where the data carries none (a simulated run)."""
+    return times[index] if index < len(times) else stamp
 
 
 def camera_models(config: FusionConfig, camera_infos: dict[str, tuple[list[float], list[float]]]

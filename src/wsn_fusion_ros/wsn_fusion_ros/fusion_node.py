@@ -16,7 +16,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
@@ -101,8 +101,25 @@ class FusionNode(Node):
         self.published_at_last_diagnostics: Counter[str] = Counter()
         self.anchors_pub.publish(messages.anchor_markers(self.config.anchors,
                                                          self.config.world_frame))
+        self.add_on_set_parameters_callback(self._refuse_parameter_changes)
         self.get_logger().info(f"{READY_LOG} {', '.join(self.config.tag_ids)} with "
                                f"{len(self.config.cameras)} camera(s)")
+
+    def _refuse_parameter_changes(self, parameters: list) -> SetParametersResult:
+        """Any node on the domain can call the parameter services: the running filters' settings
+        are fixed at start-up (a params file), so a change is refused with the reason and counted;
+        rclpy's own parameters (use_sim_time) stay settable."""
+        for parameter in parameters:
+            if parameter.name not in ROS_OWN_PARAMETERS:
+                self.counts["rejected_parameter_changes"] += 1
+                return SetParametersResult(successful=False, reason=(
+                    f"{parameter.name}: fusion_node applies parameters at start-up only; restart "
+                    "it with a new params file (the running filters are left as they are)"))
+        return SetParametersResult(successful=True)
+
+    def _ros_time(self) -> float:
+        """The node's clock (ROS time, the bag's /clock with use_sim_time), s."""
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def _prefix(self, tag_id: str) -> str:
         return "" if len(self.config.tag_ids) == 1 else f"tags/{tag_id}/"
@@ -138,7 +155,8 @@ class FusionNode(Node):
     def _on_range_of(self, tag_id: str):
         def on_range(msg: Range) -> None:
             self.last_range[tag_id] = time.monotonic()
-            self._publish(self.fusion.add_range(tag_id, range_from_msg(msg), time.monotonic()))
+            self._publish(self.fusion.add_range(tag_id, range_from_msg(msg), time.monotonic(),
+                                                self._ros_time()))
         return on_range
 
     def _on_detections(self, msg: PointCloud2) -> None:
@@ -153,7 +171,7 @@ class FusionNode(Node):
             return
         self.last_detection, self.last_boxes[msg.header.frame_id] = time.monotonic(), boxes
         self._publish(self.fusion.add_detections(stamp_seconds(msg.header), boxes, time.monotonic(),
-                                                 msg.header.frame_id))
+                                                 msg.header.frame_id, self._ros_time()))
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
         frame_id = msg.header.frame_id
@@ -252,7 +270,9 @@ class FusionNode(Node):
                       "seconds_since_detection": "never" if self.last_detection is None
                       else f"{now - self.last_detection:.2f}",
                       "published_fused": self.published["fused"],
-                      "published_wsn": self.published["wsn"], **rates}
+                      "published_wsn": self.published["wsn"], **rates,
+                      **{f"stamp_offset_s.{source}": f"{offset:.3f}"
+                         for source, offset in self.fusion.stamps.offsets().items()}}
             if tracker.initialised:
                 values["sigma_x_m"] = f"{tracker.P[0, 0] ** 0.5:.3f}"
                 values["sigma_y_m"] = f"{tracker.P[2, 2] ** 0.5:.3f}"

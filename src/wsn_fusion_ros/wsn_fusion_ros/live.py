@@ -3,9 +3,12 @@
 Measurements arrive from the network out of stamp order now and then. They wait in a short
 window (seconds of arrival time) and are applied in stamp order, ranges before detections on equal
 stamps, exactly as `evaluate` applies a bag (evaluate runs this class too). With several tags in
-sequential mode the boxes of a frame are shared out by association.assign_detections. One older than what was already applied is dropped
-and counted; one older by more than `time_jump` seconds means time went back (a bag looped, a
-clock reset): every filter starts again, as robot_localization's reset_on_time_jump.
+sequential mode the boxes of a frame are shared out by association.assign_detections. One older
+than what was already applied is dropped and counted. Before that, each stamp is judged against
+the node's clock (module `stamps`; in `evaluate` the bag's log time is the clock) and each range
+against the site's extent; what fails is rejected with a counted reason. Time goes back when the
+node's clock does by more than `time_jump` seconds, or when a source's clock has stepped (a looped
+bag on wall time): every filter starts again, as robot_localization's reset_on_time_jump.
 """
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ from .association import assign_detections
 from .camera import CameraModel
 from .image_tracks import BoxTracker
 from .params import FusionConfig
+from .stamps import FUTURE, JUMPED, STALE, StampPolicy
 from .tracker import Estimate, RangeMeasurement, TagTracker
 
 RANGE, DETECTIONS = 0, 1
@@ -48,11 +52,13 @@ class LiveFusion:
                       for tag in config.tag_ids}
         self.box_trackers = ({spec.frame_id: BoxTracker(config.camera.track_max_gap)
                               for spec in config.cameras} if config.camera else {})
+        self.stamps = StampPolicy(config.max_future_s, config.max_age_s)
+        self.max_range = config.max_range
         self.counts: Counter[str] = Counter()
         self._queue: list = []
         self._order = itertools.count()
         self.last_applied: float | None = None
-        self.newest_seen: float | None = None
+        self.last_clock: float | None = None
 
     def set_camera(self, frame_id: str, camera: CameraModel) -> None:
         """New model of a configured camera (e.g. intrinsics from a CameraInfo), for every tag."""
@@ -60,14 +66,23 @@ class LiveFusion:
             if frame_id in tracker.cameras:
                 tracker.cameras[frame_id] = camera
 
-    def add_range(self, tag_id: str, m: RangeMeasurement, arrival: float) -> list[Output]:
-        """Queue a range of a tag; returns what became ready to publish."""
-        return self._add(m.stamp, RANGE, (tag_id, m), arrival)
+    def add_range(self, tag_id: str, m: RangeMeasurement, arrival: float,
+                  clock: float | None = None) -> list[Output]:
+        """Queue a range of a tag; returns what became ready to publish.
+
+        `arrival` paces the reorder window (a monotonic clock, s); `clock` is the node's clock
+        at arrival that stamps are judged against (ROS time, s; default: `arrival`).
+        """
+        if m.distance > self.max_range:  # inf too; NaN and negatives: the tracker counts them invalid
+            self.counts["rejected_ranges.implausible"] += 1
+            return []
+        return self._add(m.stamp, RANGE, (tag_id, m), arrival, clock, f"tags/{tag_id}/ranges")
 
     def add_detections(self, stamp: float, boxes: Sequence[Box], arrival: float,
-                       frame_id: str) -> list[Output]:
+                       frame_id: str, clock: float | None = None) -> list[Output]:
         """Queue one processed frame of camera `frame_id`; returns what became ready to publish."""
-        return self._add(stamp, DETECTIONS, (frame_id, list(boxes)), arrival)
+        return self._add(stamp, DETECTIONS, (frame_id, list(boxes)), arrival, clock,
+                         f"{frame_id}/detections")
 
     def flush(self, now: float) -> list[Output]:
         """Apply every queued measurement that has waited the reorder window (arrival clock)."""
@@ -76,10 +91,19 @@ class LiveFusion:
             outputs += self._apply(*_pop(self._queue))
         return outputs
 
-    def _add(self, stamp: float, kind: int, payload: object, arrival: float) -> list[Output]:
-        if self.newest_seen is not None and stamp < self.newest_seen - self.time_jump:
+    def _add(self, stamp: float, kind: int, payload: object, arrival: float,
+             clock: float | None, source: str) -> list[Output]:
+        now = arrival if clock is None else clock
+        if self.last_clock is not None and now < self.last_clock - self.time_jump:
+            self._reset()  # the node's clock went back
+        self.last_clock = now
+        verdict = self.stamps.judge(source, stamp, now)
+        if verdict in (FUTURE, STALE):
+            self.counts[f"rejected_{'ranges' if kind == RANGE else 'detections'}.{verdict}"] += 1
+            return []
+        if verdict == JUMPED:
             self._reset()
-        self.newest_seen = stamp if self.newest_seen is None else max(self.newest_seen, stamp)
+            self.stamps.judge(source, stamp, now)
         if self.last_applied is not None and stamp < self.last_applied:
             self.counts["dropped_late"] += 1
             return []
@@ -93,7 +117,8 @@ class LiveFusion:
         for box_tracker in self.box_trackers.values():
             box_tracker.reset()
         self._queue.clear()
-        self.last_applied = self.newest_seen = None
+        self.stamps.reset()
+        self.last_applied = self.last_clock = None
 
     def _apply(self, stamp: float, kind: int, payload: object) -> list[Output]:
         self.last_applied = stamp

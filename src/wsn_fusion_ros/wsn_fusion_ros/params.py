@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
+import numpy as np
 import yaml
 
 NODE_NAME = "fusion_node"
@@ -68,6 +69,14 @@ SCHEMA: tuple[ParamSpec, ...] = (
               _positive),
     ParamSpec("range_sigma", float, 0.3, "range standard deviation when a Range has no variance, m",
               _positive),
+    ParamSpec("max_range_margin", float, 10.0, "a range longer than the anchors' extent (the "
+              "diagonal of their bounding box) plus this margin is implausible and rejected, m",
+              _non_negative),
+    ParamSpec("max_future_s", float, 1.0, "a stamp more than this (s) ahead of what its source's "
+              "clock offset predicts is rejected (stamp_future)", _positive),
+    ParamSpec("max_age_s", float, 3.0, "a stamp more than this (s) behind what its source's clock "
+              "offset predicts is rejected (stamp_stale); a source whose offset moves by more "
+              "has jumped and the filters start again", _positive),
     ParamSpec("start", str, "multilateration", "start-up: multilateration over the first ranges, or "
               "fixed at initial_position", _one_of(STARTS)),
     ParamSpec("start_ranges", int, 10, "start=multilateration: ranges (from >= 3 anchors) used for "
@@ -133,8 +142,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
 NODE_SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "
               "applied in stamp order; 0 applies each on arrival", _non_negative),
-    ParamSpec("time_jump", float, 1.0, "fusion_node: a stamp this far (s) behind the newest resets "
-              "the filters (bag looped, clock reset)", _positive),
+    ParamSpec("time_jump", float, 1.0, "fusion_node: the node's clock going back by more than "
+              "this (s) resets the filters (a looped bag's /clock, a clock reset)", _positive),
     ParamSpec("sensor_timeout", float, 1.0, "fusion_node: with no range for this long (s) the "
               "output is predict-only and flagged in diagnostics", _positive),
     ParamSpec("output_period", float, 0.1, "fusion_node: period (s) of the predict-only output "
@@ -207,6 +216,16 @@ class FusionConfig:
     integrity_chi2: float = 20.0
     integrity_holdoff: float = 2.0
     cameras: tuple[CameraSpec, ...] = ()
+    max_range_margin: float = 10.0
+    max_future_s: float = 1.0
+    max_age_s: float = 3.0
+
+    @property
+    def max_range(self) -> float:
+        """Longest plausible range, m: the anchors' bounding-box diagonal plus the margin."""
+        corners = np.array(list(self.anchors.values()), dtype=float)
+        return float(np.linalg.norm(corners.max(axis=0) - corners.min(axis=0))
+                     + self.max_range_margin)
 
 
 def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:

@@ -1,0 +1,63 @@
+"""No stamp is trusted blindly (DESIGN.md §6): measurement stamps judged against the node's clock.
+
+Each source (a tag's ranges, a camera's detections) keeps the offset between the node's clock
+and its stamps: the median of `now - stamp` over its latest messages, so a steady offset (a
+device clock, a bag replayed on wall time, a bag played faster than real time) is learned and
+reported, not punished, and a minority of mis-stamped messages cannot move it. A message whose
+stamp is more than `max_future_s` ahead of, or `max_age_s` behind, what that offset predicts is
+rejected. When the offset itself moves by more than `max_age_s` (most messages agree that the
+source's clock stepped: a looped bag, a device reset) the source has jumped and the filters
+start again; so does a node clock that goes back.
+"""
+from __future__ import annotations
+
+import statistics
+from collections import deque
+
+ACCEPTED, FUTURE, STALE, JUMPED = "accepted", "stamp_future", "stamp_stale", "source_jumped"
+
+
+class SourceClock:
+    """The offset (s) of one source's stamps behind the node's clock."""
+
+    def __init__(self, window: int) -> None:
+        self.offsets: deque[float] = deque(maxlen=window)
+        self.settled: float | None = None  # the offset when its last message was accepted
+
+    @property
+    def offset(self) -> float:
+        """Median of `now - stamp` over the latest messages, accepted or not."""
+        return statistics.median(self.offsets)
+
+
+class StampPolicy:
+    """Judges stamps per source; `offsets()` is what diagnostics report."""
+
+    def __init__(self, max_future_s: float, max_age_s: float, window: int = 15) -> None:
+        self.max_future_s = max_future_s
+        self.max_age_s = max_age_s
+        self.window = window
+        self.sources: dict[str, SourceClock] = {}
+
+    def judge(self, source: str, stamp: float, now: float) -> str:
+        """ACCEPTED, FUTURE or STALE for a message stamped `stamp` arriving at `now` (node clock,
+        s), or JUMPED when it is consistent with a source clock that has stepped (then accepted
+        by the caller after its reset)."""
+        clock = self.sources.setdefault(source, SourceClock(self.window))
+        clock.offsets.append(now - stamp)
+        expected = now - clock.offset
+        if stamp - expected > self.max_future_s:
+            return FUTURE
+        if expected - stamp > self.max_age_s:
+            return STALE
+        jumped = clock.settled is not None and abs(clock.offset - clock.settled) > self.max_age_s
+        clock.settled = clock.offset
+        return JUMPED if jumped else ACCEPTED
+
+    def offsets(self) -> dict[str, float]:
+        """{source: offset of its stamps behind the node's clock, s}."""
+        return {source: clock.offset for source, clock in self.sources.items()}
+
+    def reset(self) -> None:
+        """Forget every source (after the node's clock went back)."""
+        self.sources.clear()
