@@ -12,6 +12,7 @@ import sys
 import time
 from collections import Counter
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -178,7 +179,11 @@ class FusionNode(Node):
         if frame_id not in self.cameras:
             self.counts["rejected_camera_info.unknown_camera_frame"] += 1
             return
-        if msg.k[0] <= 0.0:
+        k, d = np.asarray(msg.k, dtype=float), np.asarray(msg.d, dtype=float)
+        if not (np.isfinite(k).all() and np.isfinite(d).all()):
+            self.counts["rejected_camera_info.non_finite"] += 1
+            return
+        if k[0] <= 0.0 or k[4] <= 0.0:
             self.counts["rejected_camera_info.uncalibrated"] += 1
             return
         current = self.cameras[frame_id]
