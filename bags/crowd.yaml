@@ -23,3 +23,6 @@ fusion_node:
       measurement: pixel
       track_confirm_frames: 5
       ambiguity_chi2: 6.0
+      box_centre_height: 0.875
+      box_centre_bias: [-0.04, 0.06]
+      sigma_pixels: 4.0

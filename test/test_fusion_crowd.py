@@ -10,7 +10,8 @@ from wsn_fusion_ros import integrity
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import camera_models
 from wsn_fusion_ros.image_tracks import BoxTracker, FrameTracks, TrackBinding
-from wsn_fusion_ros.params import build_config
+from wsn_fusion_ros.camera_measurement import observe_box
+from wsn_fusion_ros.params import ParamError, build_config
 from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -96,7 +97,7 @@ def test_a_neighbours_box_the_radio_rules_out_is_not_used():
 def test_box_tracker_keeps_a_walker_through_misses_and_apart_from_a_neighbour():
     tracker = BoxTracker(max_gap_s=1.0)
     walker = [Box(100.0 + 5.0 * k, 200.0, 20.0, 50.0) for k in range(12)]
-    neighbour = [Box(140.0 - 5.0 * k, 200.0, 20.0, 50.0) for k in range(12)]
+    neighbour = [Box(160.0 + 5.0 * k, 200.0, 20.0, 50.0) for k in range(12)]  # walks beside it
     ids = []
     for k in range(12):
         boxes = [neighbour[k]] + ([] if k in (4, 5, 6) else [walker[k]])  # walker hidden 3 frames
@@ -106,6 +107,20 @@ def test_box_tracker_keeps_a_walker_through_misses_and_apart_from_a_neighbour():
     assert len(walker_ids) == 1 and len(neighbour_ids) == 1 and walker_ids != neighbour_ids
     later = tracker.update(3.0, [walker[-1]])  # seen again after the gap: a new track
     assert later.ids[0] not in walker_ids | neighbour_ids
+
+
+def test_box_tracker_breaks_tracks_where_people_meet_instead_of_swapping_them():
+    tracker = BoxTracker(max_gap_s=1.0)
+    walker = [Box(100.0 + 5.0 * k, 200.0, 20.0, 50.0) for k in range(12)]
+    neighbour = [Box(140.0 - 5.0 * k, 200.0, 20.0, 50.0) for k in range(12)]  # crossing it
+    walker_ids, neighbour_ids = set(), set()
+    for k in range(12):
+        boxes = [neighbour[k]] + ([] if k in (3, 4, 5) else [walker[k]])  # walker hidden behind
+        ids = tracker.update(0.1 * k, boxes).ids
+        neighbour_ids.add(ids[0])
+        walker_ids |= set(ids[1:])
+    assert not walker_ids & neighbour_ids  # no track ever carried both people
+    assert len(neighbour_ids) > 1  # the neighbour's track was broken where they met
 
 
 def test_binding_waits_out_a_missed_person_instead_of_taking_the_neighbour():
@@ -138,9 +153,24 @@ def test_tracks_stop_the_neighbour_being_used_while_the_tagged_person_is_hidden(
     assert untracked.add_detections(10.1, [neighbour], "camera_optical").box == neighbour
 
 
+def test_the_detectors_mean_centre_offset_is_taken_off_the_box():
+    plain, _, fused = twins()
+    biased = build_config({**ANCHORS, **CAMERA, "camera.box_centre_bias": [-0.04, 0.06]})
+    camera = fused.cameras["camera_optical"]
+    box = person_box(camera, 2.3, 5.0)
+    shifted = dataclasses.replace(box, u=box.u - 0.04 * box.height, v=box.v + 0.06 * box.height)
+    expected = observe_box(box, fused.x, camera, plain.camera, 1.0)
+    seen = observe_box(shifted, fused.x, camera, biased.camera, 1.0)
+    np.testing.assert_allclose(seen.innovation, expected.innovation, atol=1e-9)
+    assert not np.allclose(observe_box(shifted, fused.x, camera, plain.camera, 1.0).innovation,
+                           expected.innovation, atol=1.0)
+    with pytest.raises(ParamError, match="camera.box_centre_bias"):
+        build_config({**ANCHORS, **CAMERA, "camera.box_centre_bias": [0.1]})
+
+
 def test_crowd_bag_fused_no_worse_than_radio_and_scored_by_identity(tmp_path):
     result = evaluate(ROOT / "bags" / "crowd", ROOT / "bags" / "crowd.yaml", tmp_path)
     assert result["fused_to_wsn_rmse_2d"] <= 1.05
-    assert 0.6 < result["right_box_fraction"] <= 1.0
+    assert result["right_box_fraction"] >= 0.95
     assert result["counts"]["by_reason"].get("rejected_ranges.gated", 0) == 0  # the twin gates
     assert "integrity_resets" in result["counts"]

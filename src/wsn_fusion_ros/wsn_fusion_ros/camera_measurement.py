@@ -54,7 +54,7 @@ def observe_box(
     if not _plausible_height(box.height, camera.focal_length * config.person_height / lam,
                              config.height_ratio_max):
         return "implausible_size"
-    pixel = camera.undistort((box.u, box.v))
+    pixel = camera.undistort(_debiased_centre(box, config))
     if config.measurement == "pixel":
         return _pixel_observation(box, pixel, x_pred, camera, config, camera_frame)
     point = camera.back_project(pixel, lam)
@@ -80,6 +80,12 @@ def _pixel_observation(box: Box, pixel: np.ndarray, x_pred: np.ndarray, camera: 
     H[:, POSITION_COLUMNS] = J
     R = np.eye(2) * config.sigma_pixels**2 + J @ J.T * config.sigma_tag_offset**2
     return CameraObservation(pixel - predicted, H, R, box, camera_frame)
+
+
+def _debiased_centre(box: Box, config: CameraConfig) -> tuple[float, float]:
+    """The box centre less the detector's mean offset (`box_centre_bias`, in box heights)."""
+    bias_u, bias_v = config.box_centre_bias
+    return box.u - bias_u * box.height, box.v - bias_v * box.height
 
 
 def _plausible_height(height: float, expected: float, ratio_max: float) -> bool:

@@ -30,9 +30,6 @@ CROWD_CAMERA_PITCH_DEG = 20.0
 CROWD_INTRINSICS = (420.0, 420.0, 240.0, 180.0)
 CROWD_IMAGE_SIZE = (480, 360)
 CROWD_CAMERA_RATE_HZ = 10.0
-# A crowd needs association over time: image tracks and no update on an ambiguous frame
-# (module image_tracks; README, crowd results).
-CROWD_ASSOCIATION = (("track_confirm_frames", 5), ("ambiguity_chi2", 6.0))
 WANDERERS = 5
 
 
@@ -244,8 +241,18 @@ def crowd(seed: int = 1) -> Scenario:
                     duration=tagged.start_time + tagged.walk_duration + 1.0,
                     intrinsics=CROWD_INTRINSICS, image_size=CROWD_IMAGE_SIZE,
                     camera_rate=CROWD_CAMERA_RATE_HZ, camera_measurement="pixel",
-                    camera_association=CROWD_ASSOCIATION,
+                    camera_association=_camera_settings(DetectorModel()),
                     detector=DetectorModel(), seed=seed)
+
+
+def _camera_settings(detector: DetectorModel) -> tuple[tuple[str, object], ...]:
+    """The camera.* fusion settings of the scene (README, crowd results): association over time
+    (image tracks, no update on an ambiguous frame), and the detector's boxes as they are: centred
+    between head and feet, less the detector's mean centre offset, the centre error of a
+    50 px person (0.06-0.07 of the box height, DESIGN.md §7b) as sigma_pixels."""
+    return (("track_confirm_frames", 5), ("ambiguity_chi2", 6.0),
+            ("box_centre_height", Scenario.body_height / 2),
+            ("box_centre_bias", [float(b) for b in detector.centre_bias]), ("sigma_pixels", 4.0))
 
 
 def _tagged_walk(rng: np.random.Generator) -> Person:

@@ -3,11 +3,12 @@
 A per-frame nearest box is wrong exactly when it hurts: the tagged person is missed for a few
 frames (a nearer person hides them) while a neighbour's box sits inside the gate. Boxes are
 therefore linked frame to frame into tracks (`BoxTracker`: constant-velocity centre, IoU
-matching by scipy's linear_sum_assignment), and a tag uses only the boxes of the one track it is
-bound to (`TrackBinding`): bound after the same track was its best, unambiguous box in
-`confirm_frames` frames in a row, released when that track ends or its box fails the gates in
-`release_misses` frames in a row. A frame without the bound track's box gives no camera update,
-whatever else is in view.
+matching by scipy's linear_sum_assignment; a box that could continue either of two tracks
+starts a new one instead, so where people meet identities are broken, never swapped), and a tag
+uses only the boxes of the one track it is bound to (`TrackBinding`): bound after the same track
+was its best, unambiguous box in `confirm_frames` frames in a row, released when that track ends
+or its box fails the gates in `release_misses` frames in a row. A frame without the bound track's
+box gives no camera update, whatever else is in view.
 """
 from __future__ import annotations
 
@@ -70,8 +71,10 @@ class BoxTracker:
         cost = np.array([[shift(t.predicted(stamp), b) for b in boxes] for t in live])
         ids: list[int | None] = [None] * len(boxes)
         if live and boxes:
+            near_tracks = cost <= MAX_SHIFT
+            doubtful = near_tracks.sum(axis=0) > 1  # boxes that could continue two tracks
             for row, column in zip(*linear_sum_assignment(np.minimum(cost, 1e6))):
-                if cost[row, column] <= MAX_SHIFT:
+                if near_tracks[row, column] and not doubtful[column]:
                     ids[column] = live[row].track_id
                     self._continue(live[row], stamp, boxes[column])
         for column, box in enumerate(boxes):

@@ -136,6 +136,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
               _positive),
     ParamSpec("camera.sigma_pixels", float, 8.0, "image_plane and pixel measurements: box-centre "
               "standard deviation, pixels (its metric share grows with depth)", _positive),
+    ParamSpec("camera.box_centre_bias", list, [0.0, 0.0], "the detector's mean box-centre offset "
+              "(right, down) in units of the box height, taken off every box centre", length=2),
     ParamSpec("camera.sigma_tag_offset", float, 0.15, "image_plane and pixel measurements: spread "
               "of the tag around the body centre (hand vs body), m", _positive),
 )
@@ -170,6 +172,7 @@ class CameraConfig:
     sigma_tag_offset: float
     box_centre_height: float
     ambiguity_chi2: float = 0.0
+    box_centre_bias: tuple[float, float] | list[float] = (0.0, 0.0)
     track_confirm_frames: int = 0
     track_release_misses: int = 3
     track_max_gap: float = 1.0
