@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
-import numpy as np
 import yaml
 
 NODE_NAME = "fusion_node"
