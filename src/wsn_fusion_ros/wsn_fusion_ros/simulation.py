@@ -135,7 +135,7 @@ class Scenario:
     min_box_height: float = 40.0
     truth_rate: float = 30.0
     camera_measurement: str = "paper"
-    camera_association: tuple[tuple[str, float | int], ...] = ()  # camera.* fusion settings of the scene
+    camera_association: tuple[tuple[str, object], ...] = ()  # camera.* fusion settings of the scene
     extra_cameras: tuple[tuple[str, tuple[float, float, float], tuple[float, float, float]], ...] = ()
     seed: int = 1
     image_size: tuple[int, int] = (640, 480)
