@@ -5,29 +5,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wsn_fusion_ros.evaluation import camera_models, load_bag
+from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
 from wsn_fusion_ros.live import LiveFusion
 from wsn_fusion_ros.params import build_config, load_params_file
+from wsn_fusion_ros.stamps import SETTLE_MESSAGES
 from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"
-
-
-def run_tracker(config, cameras, ranges, frames):
-    """Reference: a fused tracker and its radio-only twin fed in stamp order (ranges first on
-    equal stamps, the twin before the fused tracker); the fused estimates."""
-    twin = TagTracker(dataclasses.replace(config, camera=None), None)
-    tracker = TagTracker(config, cameras, radio=twin)
-    events = sorted([(m.stamp, 0, m, "") for m in ranges] + [(s, 1, b, f) for s, b, f in frames],
-                    key=lambda e: (e[0], e[1]))
-    estimates = []
-    for stamp, kind, p, frame in events:
-        if kind == 0:
-            twin.add_range(p)
-        estimates.append(tracker.add_range(p) if kind == 0
-                         else tracker.add_detections(stamp, p, frame))
-    return [e for e in estimates if e is not None]
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +41,7 @@ def _events(data):
 
 def test_reorder_window_restores_stamp_order_and_matches_offline(setup):
     config, data = setup
-    offline = run_tracker(config, camera_models(config, data.camera_infos), data.ranges["tag_1"],
-                          data.frames)
+    offline = run_fusion(config, camera_models(config, data.camera_infos), data)[0]["tag_1"]["fused"]
     live = LiveFusion(config, camera_models(config, data.camera_infos), reorder_window=0.05,
                       time_jump=1.0)
     outputs = _feed(live, _events(data), jitter=0.03, rng=np.random.default_rng(2))
@@ -105,8 +89,23 @@ def test_a_steady_clock_offset_is_learned_and_reported_not_rejected():
         t = 100.0 + 0.1 * k
         live.add_range("tag_1", RangeMeasurement(t, "abc"[k % 3], 2.0, 0.01), t, clock=t + 30.0)
     assert live.stamps.offsets()["tags/tag_1/ranges"] == pytest.approx(30.0)
-    assert live.fused["tag_1"].counts["ranges"] == 30
-    assert not any(k.startswith("rejected") for k in live.counts)
+    assert live.counts["rejected_ranges.stamp_unsettled"] == SETTLE_MESSAGES - 1  # teach only
+    assert live.fused["tag_1"].counts["ranges"] == 30 - (SETTLE_MESSAGES - 1)
+    assert set(k for k in live.counts if k.startswith("rejected")) == {
+        "rejected_ranges.stamp_unsettled"}
+    assert live.counts["time_jump_resets"] == 0
+
+
+def test_a_new_sources_first_message_cannot_set_its_clock():
+    config = build_config({"anchors.a": [0, 0, 2], "anchors.b": [3, 0, 2], "anchors.c": [0, 4, 2],
+                           "camera.enabled": False, "start_ranges": 3})
+    live = LiveFusion(config, None, reorder_window=0.0, time_jump=1.0)
+    live.add_range("tag_1", RangeMeasurement(3700.0, "a", 2.0, 0.01), 100.0)  # an hour ahead
+    for k in range(20):
+        t = 100.0 + 0.1 * k
+        live.add_range("tag_1", RangeMeasurement(t, "abc"[k % 3], 2.0, 0.01), t + 0.05)
+    assert live.fused["tag_1"].stamp < 200.0  # never taken an hour ahead
+    assert live.stamps.offsets()["tags/tag_1/ranges"] == pytest.approx(0.05)
     assert live.counts["time_jump_resets"] == 0
 
 

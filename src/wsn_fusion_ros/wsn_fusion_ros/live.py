@@ -24,7 +24,7 @@ from .association import assign_detections
 from .camera import CameraModel
 from .image_tracks import BoxTracker
 from .params import FusionConfig
-from .stamps import FUTURE, JUMPED, STALE, StampPolicy
+from .stamps import FUTURE, JUMPED, STALE, UNSETTLED, StampPolicy
 from .tracker import Estimate, RangeMeasurement, TagTracker
 
 RANGE, DETECTIONS = 0, 1
@@ -98,12 +98,12 @@ class LiveFusion:
             self._reset()  # the node's clock went back
         self.last_clock = now
         verdict = self.stamps.judge(source, stamp, now)
-        if verdict in (FUTURE, STALE):
+        if verdict in (FUTURE, STALE, UNSETTLED):
             self.counts[f"rejected_{'ranges' if kind == RANGE else 'detections'}.{verdict}"] += 1
             return []
         if verdict == JUMPED:
             self._reset()
-            self.stamps.judge(source, stamp, now)
+            self.stamps.accept_first(source, stamp, now)
         if self.last_applied is not None and stamp < self.last_applied:
             self.counts["dropped_late"] += 1
             return []

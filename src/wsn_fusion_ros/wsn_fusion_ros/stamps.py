@@ -5,7 +5,8 @@ and its stamps: the median of `now - stamp` over its latest messages, so a stead
 device clock, a bag replayed on wall time, a bag played faster than real time) is learned and
 reported, not punished, and a minority of mis-stamped messages cannot move it. A message whose
 stamp is more than `max_future_s` ahead of, or `max_age_s` behind, what that offset predicts is
-rejected. When the offset itself moves by more than `max_age_s` (most messages agree that the
+rejected, and so are a new source's first SETTLE_MESSAGES - 1 messages (a first message stamped
+an hour ahead must not set the offset). When the offset itself moves by more than `max_age_s` (most messages agree that the
 source's clock stepped: a looped bag, a device reset) the source has jumped and the filters
 start again; so does a node clock that goes back.
 """
@@ -15,6 +16,8 @@ import statistics
 from collections import deque
 
 ACCEPTED, FUTURE, STALE, JUMPED = "accepted", "stamp_future", "stamp_stale", "source_jumped"
+UNSETTLED = "stamp_unsettled"
+SETTLE_MESSAGES = 5  # a source's first messages only teach its offset: one cannot set it alone
 
 
 class SourceClock:
@@ -45,6 +48,8 @@ class StampPolicy:
         by the caller after its reset)."""
         clock = self.sources.setdefault(source, SourceClock(self.window))
         clock.offsets.append(now - stamp)
+        if len(clock.offsets) < SETTLE_MESSAGES and clock.settled is None:
+            return UNSETTLED
         expected = now - clock.offset
         if stamp - expected > self.max_future_s:
             return FUTURE
@@ -53,6 +58,12 @@ class StampPolicy:
         jumped = clock.settled is not None and abs(clock.offset - clock.settled) > self.max_age_s
         clock.settled = clock.offset
         return JUMPED if jumped else ACCEPTED
+
+    def accept_first(self, source: str, stamp: float, now: float) -> None:
+        """Start a source's clock from a message already judged consistent (after a jump)."""
+        clock = self.sources.setdefault(source, SourceClock(self.window))
+        clock.offsets.append(now - stamp)
+        clock.settled = clock.offset
 
     def offsets(self) -> dict[str, float]:
         """{source: offset of its stamps behind the node's clock, s}."""
