@@ -22,51 +22,17 @@ from contextlib import ExitStack
 from pathlib import Path
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Range
 
+from graph_harness import (ANCHORS, RELIABLE, Harness, cpu_seconds, diagnostics_counts,
+                           params_yaml, range_message)
 from wsn_fusion_ros.graph_demo import exe, private_ros_env, process
 
-# The same QoS as fusion_node: ranges in with sensor-data QoS, fused_pose out reliable depth 10.
-RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
-HARNESS_IN = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
-ANCHORS = {"anchor_1": (0.0, 2.0, 2.2), "anchor_2": (2.5, 6.0, 2.2), "anchor_3": (0.0, 10.0, 2.2),
-           "anchor_4": (2.5, 14.0, 2.2), "anchor_5": (0.0, 18.0, 2.2)}
-TAG_HEIGHT, RANGE_VARIANCE = 1.0, 0.01
 LATENCY_RATE, WARMUP_SECONDS = 200.0, 2.0
 LOAD_TAGS, LOAD_RATE = 40, 25.0
-CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def params_yaml(tags: list[str]) -> str:
-    anchors = "\n".join(f"      {name}: [{x}, {y}, {z}]" for name, (x, y, z) in ANCHORS.items())
-    return ("fusion_node:\n  ros__parameters:\n"
-            f"    tag_ids: [{', '.join(tags)}]\n    tag_height: {TAG_HEIGHT}\n"
-            "    mode: sequential\n    range_sigma: 0.1\n    start_ranges: 10\n"
-            "    sensor_timeout: 30.0\n"
-            f"    anchors:\n{anchors}\n    camera:\n      enabled: false\n")
-
-
-def walk(t: float, index: int) -> tuple[float, float]:
-    """Tag `index` walking smoothly up and down the hallway (no gating: noise-free ranges)."""
-    x = 0.4 + (index % 9) * 0.2
-    y = 9.0 + 6.0 * math.sin(2 * math.pi * t / 40.0 + index * 0.7)
-    return x, y
-
-
-def true_range(t: float, index: int, anchor: str) -> float:
-    x, y = walk(t, index)
-    ax, ay, az = ANCHORS[anchor]
-    return math.sqrt((x - ax) ** 2 + (y - ay) ** 2 + (TAG_HEIGHT - az) ** 2)
-
-
-def cpu_seconds(pid: int) -> float:
-    """utime + stime of a process from /proc/<pid>/stat."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
 def stamp_key(sec: int, nanosec: int) -> int:
@@ -78,24 +44,15 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(math.ceil(q / 100 * len(ordered))) - 1)]
 
 
-class Harness:
-    """Range publishers and fused_pose subscribers of some tags, in this process."""
+class LatencyHarness(Harness):
+    """The harness with ranges stamped at the wall time of sending, each fused_pose matched to its
+    range by stamp for the send -> receive latency."""
 
     def __init__(self, tags: list[str], pose_topics: list[str]) -> None:
-        self.node = rclpy.create_node(f"bench_harness_{os.getpid()}_{time.monotonic_ns()}")
-        self.tags = tags
-        self.pubs = [self.node.create_publisher(Range, f"tags/{tag}/ranges", qos_profile_sensor_data)
-                     for tag in tags]
         self.sent: dict[tuple[str, int], float] = {}
         self.latency: dict[tuple[str, int], float] = {}
         self.received = 0
-        self.subs = [self.node.create_subscription(PoseWithCovarianceStamped, topic,
-                                                   self._on_pose_of(tag), HARNESS_IN)
-                     for tag, topic in zip(tags, pose_topics)]
-        self.diagnostics: DiagnosticArray | None = None
-        self.node.create_subscription(DiagnosticArray, "diagnostics", self._on_diagnostics, 10)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
+        super().__init__(tags, pose_topics, self._on_pose_of)
         self.t0 = time.time()  # the walk's time origin, the same for every sender of this harness
 
     def _on_pose_of(self, tag: str):
@@ -108,34 +65,11 @@ class Harness:
                 self.latency[key] = now - sent
         return on_pose
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        self.diagnostics = msg
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def wait_matched(self, timeout: float = 30.0) -> None:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if all(p.get_subscription_count() for p in self.pubs) and \
-                    all(s.get_publisher_count() for s in self.subs):
-                self.spin_for(1.0)  # the other side's endpoints match a moment later
-                return
-            self.spin_for(0.1)
-        raise RuntimeError("the node under test was not discovered")
-
     def publish(self, tag_index: int, anchor: str) -> float:
         """One range of a tag at the current wall time (whole microseconds); returns the stamp."""
         stamp_us = time.time_ns() // 1000
         stamp = stamp_us * 1e-6
-        msg = Range(radiation_type=Range.INFRARED, min_range=0.0, max_range=100.0)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_us // 1_000_000, \
-            (stamp_us % 1_000_000) * 1000
-        msg.header.frame_id = anchor
-        msg.range = true_range(stamp - self.t0, tag_index, anchor)
-        msg.variance = RANGE_VARIANCE
+        msg = range_message(tag_index, anchor, stamp_us, stamp - self.t0)
         self.sent[(self.tags[tag_index], stamp_us)] = time.perf_counter()
         self.pubs[tag_index].publish(msg)
         return stamp
@@ -164,15 +98,11 @@ class Harness:
             self.executor.spin_once(timeout_sec=0.05)
         self.spin_for(drain)
 
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-
 
 def measure_latency(args: list[str], env: dict, log: Path, seconds: float) -> dict:
     """One node process on tags/tag_1/ranges -> fused_pose; latency stats over `seconds`."""
     with process(args, env, log) as proc:
-        harness = Harness(["tag_1"], ["fused_pose"])
+        harness = LatencyHarness(["tag_1"], ["fused_pose"])
         try:
             harness.wait_matched()
             harness.run_until(harness.run_sender(LATENCY_RATE, WARMUP_SECONDS, False), 0.5)
@@ -193,43 +123,24 @@ def measure_latency(args: list[str], env: dict, log: Path, seconds: float) -> di
             "lost": sent - len(measured), "cpu": cpu}
 
 
-def diagnostics_counts(msg: DiagnosticArray) -> dict:
-    """Totals over tags: accepted ranges, rejected ranges; node-wide dropped_late, published."""
-    totals = {"accepted": 0, "rejected": 0, "dropped_late": 0, "published_fused": 0}
-    for i, status in enumerate(msg.status):
-        values = {kv.key: kv.value for kv in status.values}
-        totals["accepted"] += int(values.get("ranges", 0))
-        totals["rejected"] += sum(int(v) for k, v in values.items()
-                                  if k.startswith("rejected_ranges."))
-        if i == 0:  # node-wide counters repeat in every tag's status
-            totals["dropped_late"] = int(values.get("dropped_late", 0))
-            totals["published_fused"] = int(values.get("published_fused", 0))
-    totals["tags"] = len(msg.status)
-    return totals
-
-
 def measure_load(params: Path, env: dict, log: Path, seconds: float) -> dict:
     tags = [f"tag_{i + 1}" for i in range(LOAD_TAGS)]
     with process([exe("fusion_node"), "--ros-args", "--params-file", str(params)], env, log) as proc:
-        harness = Harness(tags, [f"tags/{tag}/fused_pose" for tag in tags])
+        harness = LatencyHarness(tags, [f"tags/{tag}/fused_pose" for tag in tags])
         try:
             harness.wait_matched()
             cpu0, wall0 = cpu_seconds(proc.pid), time.monotonic()
             harness.run_until(harness.run_sender(LOAD_RATE, seconds, True), 0.0)
             cpu = (cpu_seconds(proc.pid) - cpu0) / (time.monotonic() - wall0)
-            harness.diagnostics = None
             harness.spin_for(1.5)  # let the node drain and publish diagnostics after the last range
-            harness.diagnostics = None
-            end = time.monotonic() + 5.0
-            while harness.diagnostics is None and time.monotonic() < end:
-                harness.executor.spin_once(timeout_sec=0.05)
+            diagnostics = harness.fresh_diagnostics()
         finally:
             harness.close()
         if proc.poll() is not None:
             raise RuntimeError(f"fusion_node exited early, see {log}")
-    if harness.diagnostics is None:
+    if diagnostics is None:
         raise RuntimeError(f"no diagnostics from fusion_node, see {log}")
-    counts = diagnostics_counts(harness.diagnostics)
+    counts = diagnostics_counts(diagnostics)
     latencies = list(harness.latency.values())
     return {**counts, "published": harness.published, "received": harness.received, "cpu": cpu,
             "seconds": seconds, "p50": percentile(latencies, 50) if latencies else float("nan"),

@@ -16,12 +16,16 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--output", type=Path, default=Path("BENCHMARKS.md"))
     parser.add_argument("scripts", nargs="*", help="bench scripts to run (default: all)")
+    parser.add_argument("--full-soak", action="store_true",
+                        help="bench_soak.py with its hour of data (10 min) instead of --quick")
     args = parser.parse_args()
     scripts = [Path(s) for s in args.scripts] or sorted(HERE.glob("bench_*.py"))
     sections, failed = [], []
     for script in scripts:
         print(f"running {script.name} ...", file=sys.stderr, flush=True)
-        done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True)
+        extra = ["--quick"] if script.name == "bench_soak.py" and not args.full_soak else []
+        done = subprocess.run([sys.executable, str(script), *extra], capture_output=True,
+                              text=True)
         if done.returncode != 0:
             failed.append(script.name)
             sys.stderr.write(done.stderr)
