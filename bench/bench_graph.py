@@ -158,7 +158,10 @@ def report(relay: dict, fast: dict, default: dict, load: dict, latency_seconds: 
                 f"{r['p99'] / relay['p99']:.2f}× ({ms(r['p99'])}) | {r['sent'] - r['lost']}/"
                 f"{r['sent']} | {r['cpu'] * 100:.0f} % |")
     ratio = fast["p99"] / relay["p99"]
-    dropped = load["published"] - load["accepted"]
+    # a new tag's first ranges only teach the stamp policy its clock offset (by design, README
+    # Reliability): not applied, but not dropped either
+    settling = load["rejected_by_reason"].get("stamp_unsettled", 0)
+    dropped = load["published"] - load["accepted"] - settling
     transport = load["published"] - load["accepted"] - load["rejected"] - load["dropped_late"]
     fused_lost = load["published_fused"] - load["received"]
     zero = dropped == 0 and fused_lost == 0
@@ -199,7 +202,8 @@ def report(relay: dict, fast: dict, default: dict, load: dict, latency_seconds: 
         f"{transport} | {load['published_fused']} | {load['received']} | "
         f"{load['cpu'] * 100:.0f} % of a core |",
         "",
-        f"Zero dropped messages: {'yes' if zero else 'NO'} ({dropped} ranges not applied, "
+        f"Zero dropped messages: {'yes' if zero else 'NO'} ({dropped} ranges not applied besides "
+        f"the {settling} that only taught the stamp policy each tag's clock offset, "
         f"{fused_lost} fused poses not received). Latency under this load: p50 {ms(load['p50'])}, "
         f"p99 {ms(load['p99'])} (includes the 50 ms window). CPU is the node's utime+stime from "
         "/proc over the sending time (2-core machine shared with the harness).",
