@@ -14,6 +14,7 @@ from .evaluation import (BagData, EvaluationError, camera_models, check_anchors,
 from .identity import read_identity
 from .params import MODES, build_config, load_params_file
 from .plots import sigma_plot, trajectory_plot
+from . import registration_report
 
 PROG = "evaluate"
 BODY_CENTRE_HEIGHT = 0.9  # m, where a person's box centre is, for scoring assignments
@@ -36,7 +37,8 @@ def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = 
     data = load_bag(bag, config.tag_ids)
     _check(bag, config, flat, data)
     cameras = camera_models(config, data.camera_infos)
-    series, counts = run_fusion(config, cameras, data)
+    transitions: list = []
+    series, counts = run_fusion(config, cameras, data, transitions)
     output_dir.mkdir(parents=True, exist_ok=True)
     per_tag = {}
     for tag, tag_series in series.items():
@@ -54,8 +56,22 @@ def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = 
         identity_file = identity_file or _beside(bag, ".identity.csv")
         if identity_file.exists():
             result["right_box_fraction"] = right_box_fraction(series, read_identity(identity_file))
+    if config.registration:
+        result["registration"] = _registration(output_dir, transitions, data, config, bag.name)
     (output_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
+
+
+def _registration(output_dir: Path, transitions: list, data: BagData, config, title: str
+                  ) -> dict | None:
+    """registration_events.csv, registration.png and the scores against the ground truth."""
+    registration_report.write_events(output_dir / "registration_events.csv", transitions)
+    truth = {tag: track for tag, track in data.truth.items() if track}
+    if not truth:
+        return None
+    registration_report.timeline_plot(output_dir / "registration.png", transitions, truth,
+                                      config.registration, f"{title}: registration")
+    return registration_report.score(transitions, truth, config.registration)
 
 
 def _beside(bag: Path, suffix: str) -> Path:
@@ -135,6 +151,9 @@ def main(argv: list[str] | None = None) -> int:
             "fused_to_wsn_rmse_2d", "wrong_assignment_fraction", "right_box_fraction")
             if result.get(k) is not None)
             + f" integrity_resets={result['counts']['integrity_resets']}")
+        for name, m in (result.get("registration") or {}).items():
+            print(f"registration {name:5s} " + " ".join(f"{k}={_fmt(m[k]) if 'latency' in k else m[k]}"
+                                                       for k in m))
         print(f"wrote {args.output_dir}")
 
     return cli.run(PROG, body)

@@ -101,10 +101,12 @@ def _add_frame(data: BagData, cloud: Any) -> bool:
         return False
 
 
-def run_fusion(config: FusionConfig, cameras: dict[str, CameraModel], data: BagData
+def run_fusion(config: FusionConfig, cameras: dict[str, CameraModel], data: BagData,
+               transitions: list | None = None
                ) -> tuple[dict[str, dict[str, list[Estimate]]], dict[str, Counter]]:
     """The live loop (LiveFusion) over the bag in stamp order, the bag's log time as the clock
-    that stamps are judged against.
+    that stamps are judged against. With registration zones in the config and a `transitions`
+    list, the registration transitions (module `registration`) are appended to it.
 
     Returns {tag: {"fused": [...], "wsn": [...]}} and each tag's fused-filter counts, with the
     live loop's own (stamp and plausibility rejections, resets) under "live".
@@ -121,6 +123,8 @@ def run_fusion(config: FusionConfig, cameras: dict[str, CameraModel], data: BagD
                    else fusion.add_detections(stamp, payload, stamp, tag, clock))
         for output in outputs:
             series[output.tag_id][output.filter].append(output.estimate)
+    if transitions is not None and fusion.registration:
+        transitions += fusion.registration.take()
     return series, {**{tag: fusion.fused[tag].counts for tag in config.tag_ids},
                     "live": fusion.counts}
 

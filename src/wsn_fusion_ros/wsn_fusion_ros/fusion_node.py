@@ -3,7 +3,9 @@
 Subscribes `tags/<tag_id>/ranges`, `camera/detections` and `camera/camera_info` (and
 `<name>/detections`, `<name>/camera_info` of each further camera `cameras.<name>`); publishes
 `fused_pose`, `odometry`, `wsn_pose` (one set under `tags/<tag_id>/` per tag when several are
-tracked), `anchors` with the covariance ellipses, and `diagnostics`.
+tracked), `anchors` with the covariance ellipses, and `diagnostics`; with registration zones
+also `registration/state` (latched, who is inside now) and `registration/events` (boarded and
+alighted; the WSN-only twin's on `registration/wsn_events`), as diagnostic_msgs/DiagnosticArray.
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ from .cli import params_file_problem, spin_until_stopped
 from .evaluation import camera_models, range_from_msg, ranges_topic
 from .live import LiveFusion, Output
 from .overlay import draw_tag
+from .registration import OUTSIDE, UNKNOWN, Transition
 from .params import (MAIN_CAMERA, NODE_SCHEMA, SCHEMA, ParamError, ParamSpec, build_config,
                      node_settings)
 from .tracker import compile_kernels
@@ -49,6 +52,10 @@ RANGES_IN = QoSProfile(depth=200, reliability=QoSReliabilityPolicy.BEST_EFFORT)
 # The per-tag outputs carry no QoS event handlers: each one costs the executor a waitable, which
 # matters with dozens of tags, and an incompatible subscriber is reported on its own side.
 QUIET = PublisherEventCallbacks(use_default_callbacks=False)
+# Registration events are kept for a backend that (re)connects late: it deduplicates by
+# (tag_id, event, crossing_stamp).
+EVENTS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE,
+                    durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def declare_parameters(node: Node) -> dict:
@@ -102,6 +109,8 @@ class FusionNode(Node):
         self.published_at_last_diagnostics: Counter[str] = Counter()
         self.anchors_pub.publish(messages.anchor_markers(self.config.anchors,
                                                          self.config.world_frame))
+        if self.config.registration:
+            self._publish_registration_state()  # every tag unknown, for a latched subscriber
         self.add_on_set_parameters_callback(self._refuse_parameter_changes)
         self.get_logger().info(f"{READY_LOG} {', '.join(self.config.tag_ids)} with "
                                f"{len(self.config.cameras)} camera(s)")
@@ -140,6 +149,13 @@ class FusionNode(Node):
         self.anchors_pub = self.create_publisher(MarkerArray, "anchors", LATCHED)
         self.debug_pub = self.create_publisher(Image, "camera/debug_image", qos_profile_sensor_data)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        if self.config.registration:
+            self.registration_pub = self.create_publisher(DiagnosticArray, "registration/state",
+                                                          LATCHED)
+            self.events_pub = {"fused": self.create_publisher(DiagnosticArray,
+                                                              "registration/events", EVENTS),
+                               "wsn": self.create_publisher(DiagnosticArray,
+                                                            "registration/wsn_events", EVENTS)}
 
     def _make_subscriptions(self) -> None:
         for tag in self.config.tag_ids:
@@ -214,6 +230,38 @@ class FusionNode(Node):
     def _publish(self, outputs: list[Output]) -> None:
         for output in outputs:
             self._publish_estimate(output.tag_id, output.filter, output.estimate)
+        if self.fusion.registration and outputs:
+            self._publish_registration(self.fusion.registration.take())
+
+    def _publish_registration(self, transitions: list[Transition], changed: bool = False) -> None:
+        """Each boarded/alighted event on its filter's event topic, and the state when it changed
+        (a tag's first `outside` is a state, not an event)."""
+        for transition in transitions:
+            if transition.event != OUTSIDE:
+                self.events_pub[transition.filter].publish(_event_message(transition))
+        if transitions or changed:
+            self._publish_registration_state()
+
+    def _publish_registration_state(self) -> None:
+        """`registration/state`: one status per tag (message: the fused state), latched."""
+        registrars = self.fusion.registration.registrars
+        array_msg = DiagnosticArray()
+        array_msg.header.stamp = self.get_clock().now().to_msg()
+        array_msg.header.frame_id = self.config.world_frame
+        for tag_id in self.config.tag_ids:
+            fused, wsn = registrars[(tag_id, "fused")], registrars[(tag_id, "wsn")]
+            status = DiagnosticStatus(name=f"registration: {tag_id}", hardware_id=tag_id,
+                                      message=fused.state)
+            status.level = DiagnosticStatus.WARN if fused.state == UNKNOWN else DiagnosticStatus.OK
+            values = {"tag_id": tag_id}
+            for prefix, registrar in (("", fused), ("wsn_", wsn)):
+                values[f"{prefix}state"] = registrar.state
+                values[f"{prefix}probability"] = ("" if registrar.probability is None
+                                                  else f"{registrar.probability:.4f}")
+                values[f"{prefix}since"] = "" if registrar.since is None else f"{registrar.since:.9f}"
+            status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+            array_msg.status.append(status)
+        self.registration_pub.publish(array_msg)
 
     def _publish_estimate(self, tag_id: str, which: str, estimate) -> None:
         frame, height = self.config.world_frame, self.config.tag_height
@@ -242,6 +290,10 @@ class FusionNode(Node):
             if last is None or now - last < self.settings["sensor_timeout"] or not tracker.initialised:
                 continue
             self.counts[f"predict_only.{tag_id}"] += 1
+            if self.fusion.registration:
+                before = self.fusion.registration.registrars[(tag_id, "fused")].state
+                self.fusion.registration.lost(tag_id)
+                self._publish_registration([], changed=before != UNKNOWN)
             self._publish_estimate(tag_id, "fused", tracker.predicted(tracker.stamp + now - last))
 
     def _publish_markers(self) -> None:
@@ -284,6 +336,26 @@ class FusionNode(Node):
             status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
             array_msg.status.append(status)
         self.diagnostics_pub.publish(array_msg)
+        if self.fusion.registration:
+            self._publish_registration_state()  # the probabilities, refreshed
+
+
+def _event_message(transition: Transition) -> DiagnosticArray:
+    """A registration event: header stamp = the crossing, one status (message = the event)."""
+    array_msg = DiagnosticArray()
+    sec = int(transition.crossing_stamp // 1)
+    array_msg.header.stamp.sec = sec
+    array_msg.header.stamp.nanosec = min(int(round((transition.crossing_stamp - sec) * 1e9)),
+                                         999_999_999)
+    values = {"tag_id": transition.tag_id, "event": transition.event,
+              "previous": transition.previous, "crossing_stamp": f"{transition.crossing_stamp:.9f}",
+              "probability": f"{transition.probability:.4f}",
+              "confirmed_stamp": f"{transition.stamp:.9f}", "filter": transition.filter}
+    array_msg.status.append(DiagnosticStatus(
+        level=DiagnosticStatus.OK, name=f"registration: {transition.tag_id}",
+        hardware_id=transition.tag_id, message=transition.event,
+        values=[KeyValue(key=k, value=v) for k, v in values.items()]))
+    return array_msg
 
 
 def _publish_if_heard(publisher, make_message) -> None:
@@ -298,7 +370,9 @@ def usage() -> str:
              __doc__.strip(), "", "parameters (ROS params YAML, section fusion_node or /**):",
              "  anchors.<frame_id>: [x, y, z]  anchor positions, m (at least 3)",
              "  cameras.<name>.{frame_id, position, orientation, intrinsics, distortion}: further "
-             "cameras (topics <name>/detections, <name>/camera_info)"]
+             "cameras (topics <name>/detections, <name>/camera_info)",
+             "  registration.zones.<name>: [x1, y1, x2, y2, ...]  zone polygons in the world "
+             "frame, m (registration.interior names the vehicle's)"]
     lines += [f"  {s.name} (default {s.default!r}): {s.description}" for s in SCHEMA + NODE_SCHEMA]
     return "\n".join(lines)
 

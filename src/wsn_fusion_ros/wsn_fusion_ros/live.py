@@ -9,6 +9,8 @@ the node's clock (module `stamps`; in `evaluate` the bag's log time is the clock
 against the site's extent; what fails is rejected with a counted reason. Time goes back when the
 node's clock does by more than `time_jump` seconds, or when a source's clock has stepped (a looped
 bag on wall time): every filter starts again, as robot_localization's reset_on_time_jump.
+With registration zones every applied estimate also feeds the tag's registrar (module
+`registration`, fused and WSN-only alike); `registration.take()` hands out the transitions.
 """
 from __future__ import annotations
 
@@ -23,7 +25,9 @@ from people_detector.detections import Box
 from .association import assign_detections
 from .camera import CameraModel
 from .image_tracks import BoxTracker
+from .motion import position, position_covariance
 from .params import FusionConfig
+from .registration import Registration
 from .stamps import FUTURE, JUMPED, STALE, UNSETTLED, StampPolicy
 from .tracker import Estimate, RangeMeasurement, TagTracker
 
@@ -59,6 +63,9 @@ class LiveFusion:
         self._order = itertools.count()
         self.last_applied: float | None = None
         self.last_clock: float | None = None
+        # passenger registration of every tag, fused and WSN-only (None without zones)
+        self.registration = (Registration(config.registration, config.tag_ids)
+                             if config.registration else None)
 
     def set_camera(self, frame_id: str, camera: CameraModel) -> None:
         """New model of a configured camera (e.g. intrinsics from a CameraInfo), for every tag."""
@@ -118,9 +125,20 @@ class LiveFusion:
             box_tracker.reset()
         self._queue.clear()
         self.stamps.reset()
+        if self.registration:
+            self.registration.reset()
         self.last_applied = self.last_clock = None
 
     def _apply(self, stamp: float, kind: int, payload: object) -> list[Output]:
+        outputs = self._apply_measurement(stamp, kind, payload)
+        if self.registration:
+            for output in outputs:
+                e = output.estimate
+                self.registration.observe(output.tag_id, output.filter, e.stamp, position(e.x),
+                                          position_covariance(e.P))
+        return outputs
+
+    def _apply_measurement(self, stamp: float, kind: int, payload: object) -> list[Output]:
         self.last_applied = stamp
         outputs = []
         if kind == RANGE:

@@ -18,6 +18,7 @@ import yaml
 NODE_NAME = "fusion_node"
 ANCHOR_PREFIX = "anchors."
 EXTRA_CAMERA_PREFIX = "cameras."
+ZONE_PREFIX = "registration.zones."
 MAIN_CAMERA = "camera"
 CAMERA_POSE_KEYS = ("frame_id", "position", "orientation", "intrinsics", "distortion")
 MODES = ("paper", "sequential")
@@ -139,6 +140,17 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "(right, down) in units of the box height, taken off every box centre", length=2),
     ParamSpec("camera.sigma_tag_offset", float, 0.15, "image_plane and pixel measurements: spread "
               "of the tag around the body centre (hand vs body), m", _positive),
+    # registration (module registration): zones are registration.zones.<name>: [x1, y1, ...]
+    ParamSpec("registration.interior", list, ["interior"], "names of the registration.zones "
+              "that make up the vehicle interior (registration is on once a zone is given)"),
+    ParamSpec("registration.enter_probability", float, 0.9, "registered inside once P(inside) "
+              "stays above this for min_dwell_s", lambda v: None if 0.5 < v < 1.0
+              else "must be in (0.5, 1)"),
+    ParamSpec("registration.leave_probability", float, 0.1, "registered outside once P(inside) "
+              "stays below this for min_dwell_s", lambda v: None if 0.0 < v < 0.5
+              else "must be in (0, 0.5)"),
+    ParamSpec("registration.min_dwell_s", float, 0.5, "seconds P(inside) must stay beyond a "
+              "threshold before the state changes", _non_negative),
 )
 NODE_SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "
@@ -221,6 +233,7 @@ class FusionConfig:
     max_range_margin: float = 10.0
     max_future_s: float = 1.0
     max_age_s: float = 3.0
+    registration: Any = None  # registration.RegistrationConfig, or None without zones
 
     @property
     def max_range(self) -> float:
@@ -269,7 +282,7 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
     With `require_camera` False (a ranges-only bag), missing camera settings disable the camera.
     """
     unknown = [k for k in flat if k not in SPECS and not k.startswith(ANCHOR_PREFIX)
-               and not k.startswith(EXTRA_CAMERA_PREFIX)]
+               and not k.startswith(EXTRA_CAMERA_PREFIX) and not k.startswith(ZONE_PREFIX)]
     if unknown:
         raise ParamError(f"{unknown[0]}: unknown parameter")
     for spec in NODE_SCHEMA:
@@ -291,7 +304,9 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
         raise ParamError("tag_ids: must be a non-empty list of tag id strings")
     plain = {k: _tuple(v) for k, v in values.items() if "." not in k}
     cameras = (_camera_specs(flat, values) if camera else ())
-    return FusionConfig(anchors=anchors, camera=camera, cameras=cameras, **plain)
+    from .registration import registration_config  # it builds on this module
+    return FusionConfig(anchors=anchors, camera=camera, cameras=cameras,
+                        registration=registration_config(flat, values), **plain)
 
 
 def _camera_specs(flat: Mapping[str, Any], values: Mapping[str, Any]) -> tuple[CameraSpec, ...]:

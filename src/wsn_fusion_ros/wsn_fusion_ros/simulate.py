@@ -15,6 +15,10 @@ from . import bagio, cli
 from .identity import identity_rows, write_identity
 from .params import NODE_NAME
 from .simulation import SCENARIOS, Scenario, SimulatedRun, simulate
+from .tram import registration_params as tram_registration
+
+# registration.* params (zones, interior) of the scenarios that have a vehicle
+REGISTRATION = {"tram_stop": tram_registration}
 
 T = bagio.TYPESTORE.types
 PROG = "simulate"
@@ -111,6 +115,8 @@ def scenario_params(scenario: Scenario, mode: str = "sequential") -> dict:
             name: {"frame_id": f"{name}_optical", "position": [float(v) for v in position],
                    "orientation": _quaternion(orientation)}
             for name, position, orientation in others}
+    if scenario.name in REGISTRATION:
+        parameters["registration"] = REGISTRATION[scenario.name]()
     return {NODE_NAME: {"ros__parameters": parameters}}
 
 

@@ -270,13 +270,20 @@ def _crowd(seed: int) -> Scenario:
     return crowd(seed)
 
 
+def _tram_stop(seed: int) -> Scenario:
+    """The `tram_stop` scenario (module `tram`, which builds on this one and on `crowd`)."""
+    from .tram import tram_stop
+    return tram_stop(seed)
+
+
 SCENARIOS = {"hallway_away": lambda seed: hallway("away", seed),
              "hallway_towards": lambda seed: hallway("towards", seed),
              "hallway_tilted": hallway_tilted,
              "hallway_two_people": hallway_two_people,
              "hallway_two_cameras": hallway_two_cameras,
              "car": car,
-             "crowd": _crowd}
+             "crowd": _crowd,
+             "tram_stop": _tram_stop}
 
 
 def simulate(scenario: Scenario) -> SimulatedRun:

@@ -1,0 +1,297 @@
+"""Passenger registration (issue 14): inside probability, hysteresis, zone parameters, the
+tram_stop scenario, evaluate's scores and the live node's events against evaluate's."""
+import csv
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from wsn_fusion_ros.params import ParamError, build_config, load_params_file
+from wsn_fusion_ros.registration import (ALIGHTED, BOARDED, INSIDE, OUTSIDE, UNKNOWN, Registrar,
+                                         RegistrationConfig, inside_probability, parse_polygon,
+                                         point_in_polygon)
+
+ROOT = Path(__file__).resolve().parents[1]
+BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"
+CAR = parse_polygon("car", [0.0, 0.0, 2.65, 0.0, 2.65, 30.0, 0.0, 30.0])
+L_SHAPE = parse_polygon("l", [0, 0, 3, 0, 3, 1, 1, 1, 1, 3, 0, 3])
+# the hallway walker (y 1.5 -> 18.5) "boards" a vehicle whose floor starts at y = 10
+HALLWAY_ZONES = {"zones": {"vehicle": [-1.0, 10.0, 3.5, 10.0, 3.5, 25.0, -1.0, 25.0],
+                           "street": [-1.0, -2.0, 3.5, -2.0, 3.5, 10.0, -1.0, 10.0]},
+                 "interior": ["vehicle"]}
+
+
+def _contains(vertices, points):
+    from matplotlib.path import Path as MplPath
+    return MplPath(vertices).contains_points(points)
+
+
+@pytest.mark.parametrize("polygon", [CAR, L_SHAPE, parse_polygon("tri", [0, 0, 2, 0.5, 0.5, 2])])
+def test_polygon_probability_matches_monte_carlo(polygon):
+    rng = np.random.default_rng(7)
+    samples = 200_000
+    for _ in range(8):
+        mean = rng.uniform(-0.8, 2.8, 2)
+        a = rng.normal(size=(2, 2)) * rng.uniform(0.1, 0.8)
+        cov = a @ a.T + 0.005 * np.eye(2)
+        exact = inside_probability(mean, cov, [polygon])
+        mc = _contains(polygon, rng.multivariate_normal(mean, cov, samples)).mean()
+        sd = np.sqrt(max(mc * (1 - mc), 1e-6) / samples)
+        assert abs(exact - mc) < 5 * sd + 1e-4, (mean, cov, exact, mc)
+
+
+def test_probability_far_from_the_walls_is_certain_and_sums_over_polygons():
+    cov = np.diag([0.04, 0.09])
+    assert inside_probability((1.3, 15.0), cov / 4, [CAR]) == 1.0  # 6.5 sigma: exactly
+    assert inside_probability((1.3, 15.0), cov, [CAR]) == pytest.approx(1.0, abs=1e-9)
+    assert inside_probability((-3.0, 15.0), cov, [CAR]) == 0.0
+    assert inside_probability((0.0, 15.0), np.diag([0.04, 0.04]), [CAR]) == pytest.approx(0.5)
+    halves = [parse_polygon("a", [0, 0, 2.65, 0, 2.65, 15, 0, 15]),
+              parse_polygon("b", [0, 15, 2.65, 15, 2.65, 30, 0, 30])]
+    for mean in [(0.1, 14.8), (1.0, 15.2), (2.7, 3.0)]:
+        assert inside_probability(mean, cov, halves) == pytest.approx(
+            inside_probability(mean, cov, [CAR]), abs=1e-12)
+
+
+def _config(**kw):
+    return RegistrationConfig({"car": CAR}, ("car",), **kw)
+
+
+def _walk(xs, rate=10.0, sigma=0.2, rng=None):
+    """P(inside) of a track at x positions (y = 15, beside a door), one update per 1/rate s."""
+    cov = np.diag([sigma**2, sigma**2])
+    for k, x in enumerate(xs):
+        noise = 0.0 if rng is None else rng.normal(0.0, sigma / 2)
+        yield k / rate, inside_probability((x + noise, 15.0), cov, [CAR])
+
+
+def test_hovering_at_the_door_toggles_at_most_once():
+    rng = np.random.default_rng(3)
+    approach = np.linspace(-1.5, -0.1, 20)
+    hover = 0.15 * np.sin(np.linspace(0, 12 * np.pi, 300))  # 30 s in the doorway, +-0.15 m
+    xs = np.concatenate([approach, hover, np.linspace(0.0, 1.3, 20), np.full(20, 1.3)])
+    registrar = Registrar(_config(), "tag_1", "fused")
+    transitions = [t for stamp, p in _walk(xs, rng=rng) if (t := registrar.update(stamp, p))]
+    assert [t.event for t in transitions] == [OUTSIDE, BOARDED]
+    # hovering alone (never all the way in): it stays registered outside
+    registrar = Registrar(_config(), "tag_2", "fused")
+    transitions = [t for stamp, p in _walk(np.concatenate([approach, hover]), rng=rng)
+                   if (t := registrar.update(stamp, p))]
+    assert [t.event for t in transitions] == [OUTSIDE]
+
+
+def test_states_unknown_until_started_and_while_predict_only_and_crossing_stamp():
+    registrar = Registrar(_config(min_dwell_s=0.5), "tag_1", "fused")
+    assert registrar.state == UNKNOWN
+    xs = np.concatenate([np.full(10, -1.0), np.linspace(-1.0, 1.0, 21), np.full(10, 1.0)])
+    transitions = [t for stamp, p in _walk(xs, sigma=0.1) if (t := registrar.update(stamp, p))]
+    assert [t.event for t in transitions] == [OUTSIDE, BOARDED]
+    boarded = transitions[1]
+    assert boarded.crossing_stamp == pytest.approx(2.0, abs=0.01)  # x = 0 at the 21st update
+    assert boarded.stamp >= boarded.crossing_stamp + 0.5 and boarded.previous == OUTSIDE
+    assert registrar.state == INSIDE
+    registrar.lost()  # predict-only
+    assert registrar.state == UNKNOWN and registrar.registered == INSIDE
+    assert registrar.update(10.0, 0.999) is None and registrar.state == INSIDE  # no new event
+    out = [t for stamp, p in _walk(np.full(10, -1.0)) if (t := registrar.update(20 + stamp, p))]
+    assert [t.event for t in out] == [ALIGHTED]
+
+
+def _flat(zones=None, **registration):
+    flat = load_params_file(PARAMS)
+    for name, polygon in (zones or {}).items():
+        flat[f"registration.zones.{name}"] = polygon
+    flat.update({f"registration.{k}": v for k, v in registration.items()})
+    return flat
+
+
+@pytest.mark.parametrize("zones, extra, message", [
+    ({"car": [0, 0, 1, 0]}, {}, "registration.zones.car: must be a list [x1, y1, x2, y2, ...] of "
+     "at least 3 vertices"),
+    ({"car": [0, 0, 1, 0, 1]}, {}, "registration.zones.car: must be a list"),
+    ({"car": [0, 0, 1, 0, 1, float("nan")]}, {}, "registration.zones.car: every coordinate must "
+     "be a finite number"),
+    ({"car": [0, 0, 1, 1, 1, 0, 0, 1]}, {}, "registration.zones.car: not a simple polygon: edges "),
+    ({"car": [0, 0, 1, 0, 2, 0]}, {}, "registration.zones.car: not a simple polygon: edges 1 and 3 "
+     "fold back"),
+    ({"car": [0, 0, 1, 0, 1, 1]}, {"interior": ["tram"]}, "registration.interior: 'tram' is not a "
+     "zone (zones: car)"),
+    ({"a": [0, 0, 2, 0, 2, 2, 0, 2], "b": [1, 1, 3, 1, 3, 3, 1, 3]}, {"interior": ["a", "b"]},
+     "registration.interior: zones a and b overlap"),
+    ({"car": [0, 0, 1, 0, 1, 1]}, {"interior": ["car"], "enter_probability": 1.2},
+     "registration.enter_probability: must be in (0.5, 1)"),
+    ({}, {"min_dwel_s": 1.0}, "registration.min_dwel_s: unknown parameter"),
+])
+def test_bad_zone_parameters_are_one_line_errors(zones, extra, message):
+    with pytest.raises(ParamError) as error:
+        build_config(_flat(zones, **extra))
+    assert str(error.value).startswith(message) and "\n" not in str(error.value)
+
+
+def test_zones_are_parsed_and_optional():
+    assert build_config(load_params_file(PARAMS)).registration is None
+    config = build_config(_flat({"car": [0, 0, 0, 3, 2, 3, 2, 0]}, interior=["car"],
+                                min_dwell_s=1.5)).registration
+    assert config.interior == ("car",) and config.min_dwell_s == 1.5
+    assert config.zones["car"].shape == (4, 2)
+    assert point_in_polygon((1.0, 1.0), config.zones["car"])  # clockwise input, same polygon
+
+
+def _params_with_zones(tmp_path, registration):
+    document = yaml.safe_load(PARAMS.read_text())
+    document["fusion_node"]["ros__parameters"]["registration"] = registration
+    path = tmp_path / "zones.yaml"
+    path.write_text(yaml.safe_dump(document))
+    return path
+
+
+def test_bad_zone_in_a_params_file_stops_evaluate_and_fusion_node_with_one_line(tmp_path):
+    params = _params_with_zones(tmp_path, {"zones": {"car": [0, 0, 1, 1, 1, 0, 0, 1]},
+                                           "interior": ["car"]})
+    for command in ([sys.executable, "-m", "wsn_fusion_ros.evaluate", str(BAG), "--params-file",
+                     str(params), "--output-dir", str(tmp_path / "out")],
+                    [sys.executable, "-m", "wsn_fusion_ros.fusion_node", "--ros-args",
+                     "--params-file", str(params)]):
+        done = subprocess.run(command, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2, done.stderr
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and "registration.zones.car: not a simple polygon" in lines[0]
+
+
+def test_evaluate_scores_registration_and_writes_events_and_timeline(tmp_path):
+    from wsn_fusion_ros.evaluate import evaluate
+    result = evaluate(BAG, _params_with_zones(tmp_path, HALLWAY_ZONES), tmp_path / "out")
+    for name in ("fused", "wsn"):
+        score = result["registration"][name]
+        assert score["false_registrations"] == score["missed_registrations"] == 0
+        assert score["double_toggles"] == 0 and score["true_crossings"] == 1
+        assert 0.0 < score["median_latency_s"] <= 1.5
+    rows = list(csv.DictReader((tmp_path / "out" / "registration_events.csv").open()))
+    assert [(r["filter"], r["event"]) for r in rows if r["filter"] == "fused"] == [
+        ("fused", "outside"), ("fused", "boarded")]
+    assert (tmp_path / "out" / "registration.png").stat().st_size > 1000
+    # the same result as before for the filters themselves: registration only observes
+    plain = evaluate(BAG, PARAMS, tmp_path / "plain")
+    assert plain["fused"]["rmse_2d"] == result["fused"]["rmse_2d"]
+    assert "registration" not in plain
+
+
+def test_live_node_events_equal_evaluate(tmp_path):
+    """The bundled bag replayed through fusion_node: registration/events and the latched state
+    carry the same events, stamps and probabilities as evaluate's CSV."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo, PointCloud2, Range
+
+    from wsn_fusion_ros import bagio
+    from wsn_fusion_ros.evaluate import evaluate
+    from wsn_fusion_ros.fusion_node import FusionNode
+
+    params = _params_with_zones(tmp_path, HALLWAY_ZONES)
+    reliable = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+    latched = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE,
+                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+    types = {"/tags/tag_1/ranges": (Range, qos_profile_sensor_data),
+             "/camera/detections": (PointCloud2, reliable),
+             "/camera/camera_info": (CameraInfo, qos_profile_sensor_data)}
+    context = rclpy.Context()
+    rclpy.init(context=context, args=["--ros-args", "--params-file", str(params), "-p",
+                                      "reorder_window:=0.0"])
+    executor = SingleThreadedExecutor(context=context)
+    fusion = FusionNode(context=context)
+    peer = rclpy.create_node("peer", context=context)
+    executor.add_node(fusion)
+    executor.add_node(peer)
+    try:
+        events, wsn_events, states = [], [], []
+        peer.create_subscription(DiagnosticArray, "registration/events", events.append, latched)
+        peer.create_subscription(DiagnosticArray, "registration/wsn_events", wsn_events.append,
+                                 latched)
+        peer.create_subscription(DiagnosticArray, "registration/state", states.append,
+                                 QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                                            durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
+        publishers = {t: peer.create_publisher(cls, t, qos) for t, (cls, qos) in types.items()}
+        _spin(executor, 0.5)
+        assert states and states[0].status[0].message == UNKNOWN
+        for message in bagio.read_messages(BAG, topics=types):
+            publishers[message.topic].publish(bytes(bagio.TYPESTORE.serialize_cdr(
+                message.msg, message.msgtype)))
+            for _ in range(6):
+                executor.spin_once(timeout_sec=0.005)
+        _spin(executor, 0.5)
+    finally:
+        executor.shutdown()
+        fusion.destroy_node()
+        peer.destroy_node()
+        rclpy.shutdown(context=context)
+    evaluate(BAG, params, tmp_path / "out")
+    rows = list(csv.DictReader((tmp_path / "out" / "registration_events.csv").open()))
+    for name, received in (("fused", events), ("wsn", wsn_events)):
+        offline = [(r["tag_id"], r["event"], r["crossing_stamp"], r["probability"],
+                    r["stamp"]) for r in rows if r["filter"] == name and r["event"] != OUTSIDE]
+        live = []
+        for msg in received:
+            values = {kv.key: kv.value for kv in msg.status[0].values}
+            live.append((values["tag_id"], values["event"], values["crossing_stamp"],
+                         values["probability"], values["confirmed_stamp"]))
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            assert stamp == pytest.approx(float(values["crossing_stamp"]), abs=1e-6)
+        assert live == offline and len(live) == 1
+    final = {kv.key: kv.value for kv in states[-1].status[0].values}
+    assert states[-1].status[0].message == INSIDE and final["wsn_state"] == INSIDE
+
+
+def _spin(executor, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+
+
+def test_tram_stop_scenario_people_and_params():
+    from wsn_fusion_ros.simulate import scenario_params
+    from wsn_fusion_ros.simulation import SCENARIOS
+    from wsn_fusion_ros.tram import CAR_WIDTH
+
+    for seed in (1, 2):
+        scenario = SCENARIOS["tram_stop"](seed)
+        assert 30 <= len(scenario.tag_ids) <= 60 and 30.0 <= scenario.duration - 14.0 <= 60.0
+        params = scenario_params(scenario)["fusion_node"]["ros__parameters"]
+        config = build_config({**{f"registration.zones.{k}": v
+                                  for k, v in params["registration"]["zones"].items()},
+                               "registration.interior": params["registration"]["interior"],
+                               **{f"anchors.{k}": v for k, v in params["anchors"].items()}},
+                              require_camera=False).registration
+        crossings = never = 0
+        for person in scenario.people:
+            if not person.tag_id:
+                continue
+            times = [t for t in np.arange(0.0, scenario.duration, 0.1) if person.present(t)]
+            inside = [point_in_polygon(person.tag(t), config.zones["car"]) for t in times]
+            changes = int(np.sum(np.diff(inside) != 0))
+            crossings += changes
+            assert changes <= 1
+            if not any(inside):
+                never += 1
+                x = min(-person.tag(t)[0] for t in times)
+                assert x >= 0.3 - 1e-9 or x < -CAR_WIDTH  # platform people 0.3 m from the wall
+        assert crossings >= 10 and never >= 10
+        assert all(x < CAR_WIDTH for x, _, _ in scenario.anchors.values())
+
+
+@pytest.mark.skipif(not os.environ.get("WSN_FUSION_SLOW"), reason="about 15 min on 2 cores: "
+                    "set WSN_FUSION_SLOW=1")
+def test_tram_stop_seed_1_fused_registration(tmp_path):
+    from wsn_fusion_ros.evaluate import evaluate
+    from wsn_fusion_ros.simulate import main as simulate_main
+    assert simulate_main(["--scenario", "tram_stop", "--seed", "1", "--output",
+                          str(tmp_path / "tram")]) == 0
+    result = evaluate(tmp_path / "tram", tmp_path / "tram.yaml", tmp_path / "out")
+    fused = result["registration"]["fused"]
+    assert fused["false_registrations"] == 0 and fused["double_toggles"] == 0, fused
