@@ -143,3 +143,18 @@ def test_predicted_output_moves_with_velocity_and_leaves_filter_alone():
     assert ahead.x[0] == pytest.approx(2.0)
     assert ahead.P[0, 0] > tracker.P[0, 0]
     assert tracker.stamp == 10.0
+
+
+def test_a_late_range_waits_only_for_its_own_tag():
+    config = build_config({"anchors.a": [0, 0, 2], "anchors.b": [3, 0, 2], "anchors.c": [0, 4, 2],
+                           "camera.enabled": False, "start_ranges": 3,
+                           "tag_ids": ["tag_1", "tag_2"]})
+    live = LiveFusion(config, None, reorder_window=0.0, time_jump=1.0)
+    for k in range(30):
+        t = 100.0 + 0.1 * k
+        for tag in ("tag_1", "tag_2"):
+            live.add_range(tag, RangeMeasurement(t, "abc"[k % 3], 2.0, 0.01), t)
+    live.add_range("tag_1", RangeMeasurement(103.5, "a", 2.0, 0.01), 103.5)
+    assert live.add_range("tag_2", RangeMeasurement(103.2, "b", 2.0, 0.01), 103.55)  # applied
+    assert live.add_range("tag_1", RangeMeasurement(103.3, "b", 2.0, 0.01), 103.6) == []
+    assert live.counts["dropped_late"] == 1  # only the one older than its own tag's newest

@@ -4,7 +4,8 @@ Measurements arrive from the network out of stamp order now and then. They wait 
 window (seconds of arrival time) and are applied in stamp order, ranges before detections on equal
 stamps, exactly as `evaluate` applies a bag (evaluate runs this class too). With several tags in
 sequential mode the boxes of a frame are shared out by association.assign_detections. One older
-than what was already applied is dropped and counted. Before that, each stamp is judged against
+than what was already applied to its tag (a frame: to every tag) is dropped and counted; ranges
+of other tags do not make it late. Before that, each stamp is judged against
 the node's clock (module `stamps`; in `evaluate` the bag's log time is the clock) and each range
 against the site's extent; what fails is rejected with a counted reason. Time goes back when the
 node's clock does by more than `time_jump` seconds, or when a source's clock has stepped (a looped
@@ -17,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import itertools
+import math
 from collections import Counter
 from typing import NamedTuple, Sequence
 
@@ -61,7 +63,7 @@ class LiveFusion:
         self.counts: Counter[str] = Counter()
         self._queue: list = []
         self._order = itertools.count()
-        self.last_applied: float | None = None
+        self.last_applied: dict[str, float] = {}  # per tag: the newest stamp applied to it
         self.last_clock: float | None = None
         # passenger registration of every tag, fused and WSN-only (None without zones)
         self.registration = (Registration(config.registration, config.tag_ids)
@@ -111,7 +113,7 @@ class LiveFusion:
         if verdict == JUMPED:
             self._reset()
             self.stamps.accept_first(source, stamp, now)
-        if self.last_applied is not None and stamp < self.last_applied:
+        if self._late(stamp, [payload[0]] if kind == RANGE else list(self.fused)):
             self.counts["dropped_late"] += 1
             return []
         heapq.heappush(self._queue, (stamp, kind, next(self._order), arrival, payload))
@@ -127,7 +129,12 @@ class LiveFusion:
         self.stamps.reset()
         if self.registration:
             self.registration.reset()
-        self.last_applied = self.last_clock = None
+        self.last_applied, self.last_clock = {}, None
+
+    def _late(self, stamp: float, tags: Sequence[str]) -> bool:
+        """Older than what was applied to every tag it is for: a range only waits for its own
+        tag's measurements, not for other tags' (each tracker refuses what is older than its state)."""
+        return all(stamp < self.last_applied.get(tag, -math.inf) for tag in tags)
 
     def _apply(self, stamp: float, kind: int, payload: object) -> list[Output]:
         outputs = self._apply_measurement(stamp, kind, payload)
@@ -139,7 +146,8 @@ class LiveFusion:
         return outputs
 
     def _apply_measurement(self, stamp: float, kind: int, payload: object) -> list[Output]:
-        self.last_applied = stamp
+        for tag in [payload[0]] if kind == RANGE else self.fused:
+            self.last_applied[tag] = max(stamp, self.last_applied.get(tag, -math.inf))
         outputs = []
         if kind == RANGE:
             tag_id, m = payload
