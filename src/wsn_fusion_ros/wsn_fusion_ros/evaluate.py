@@ -129,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     parser = cli.parser(PROG, "Run the fusion EKF over a rosbag2 bag (fused and WSN-only) and write "
                         "estimates_fused.csv, estimates_wsn.csv, metrics.json, trajectory.png and "
-                        "sigma.png (per tag in <output-dir>/<tag_id>/ when several are tracked).")
+                        "sigma.png (per tag in <output-dir>/<tag_id>/ when several are tracked); with "
+                        "registration zones also registration_events.csv and registration.png.")
     parser.add_argument("bag", type=Path, help="rosbag2 bag folder or file (MCAP or sqlite3)")
     parser.add_argument("--params-file", type=Path, required=True, help="fusion params YAML")
     parser.add_argument("--output-dir", type=Path, required=True, help="folder for the results")
