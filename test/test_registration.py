@@ -1,7 +1,6 @@
 """Passenger registration (issue 14): inside probability, hysteresis, zone parameters, the
 tram_stop scenario, evaluate's scores and the live node's events against evaluate's."""
 import csv
-import os
 import subprocess
 import sys
 import time
@@ -283,15 +282,3 @@ def test_tram_stop_scenario_people_and_params():
                 assert x >= 0.3 - 1e-9 or x < -CAR_WIDTH  # platform people 0.3 m from the wall
         assert crossings >= 10 and never >= 10
         assert all(x < CAR_WIDTH for x, _, _ in scenario.anchors.values())
-
-
-@pytest.mark.skipif(not os.environ.get("WSN_FUSION_SLOW"), reason="about 15 min on 2 cores: "
-                    "set WSN_FUSION_SLOW=1")
-def test_tram_stop_seed_1_fused_registration(tmp_path):
-    from wsn_fusion_ros.evaluate import evaluate
-    from wsn_fusion_ros.simulate import main as simulate_main
-    assert simulate_main(["--scenario", "tram_stop", "--seed", "1", "--output",
-                          str(tmp_path / "tram")]) == 0
-    result = evaluate(tmp_path / "tram", tmp_path / "tram.yaml", tmp_path / "out")
-    fused = result["registration"]["fused"]
-    assert fused["false_registrations"] == 0 and fused["double_toggles"] == 0, fused

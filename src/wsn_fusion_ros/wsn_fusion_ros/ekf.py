@@ -3,6 +3,8 @@
 The update functions are compiled with numba and take float64 arrays: for 4x4 matrices the
 per-call overhead of numpy costs more than the arithmetic.
 """
+from functools import lru_cache
+
 import numpy as np
 from numba import njit
 from scipy.stats import chi2
@@ -93,6 +95,7 @@ def passes_gate(distance_squared: float, threshold: float) -> bool:
     return threshold <= 0.0 or distance_squared <= threshold
 
 
+@lru_cache(maxsize=64)  # scipy's chi2 ppf/cdf cost more than the update they gate
 def gate_for_dof(threshold_1dof: float, dof: int) -> float:
     """The chi-square threshold with `dof` degrees of freedom and the tail probability that
     `threshold_1dof` has with one (0 stays 0: gating off)."""
