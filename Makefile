@@ -7,7 +7,7 @@ PACKAGES := src/wsn_fusion_ros src/people_detector src/wsn_ranging_driver
 PACKAGE_FILES := requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py $(p)/setup.cfg)
 # numba caches each compiled kernel beside its source but checks only that file for changes, and
 # the kernels call each other across these files: any change recompiles all of them.
-KERNEL_SOURCES := $(wildcard src/wsn_fusion_ros/wsn_fusion_ros/*.py)
+KERNEL_SOURCES := $(shell find src/wsn_fusion_ros/wsn_fusion_ros -name "*.py")
 KERNEL_STAMP := $(VENV)/.kernels-stamp
 
 .PHONY: setup demo test bench bags clean
@@ -25,7 +25,7 @@ $(STAMP): $(PACKAGE_FILES)
 
 $(KERNEL_STAMP): $(STAMP) $(KERNEL_SOURCES)
 	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
-	$(PY) -c "from wsn_fusion_ros.tracker import compile_kernels; compile_kernels()"
+	$(PY) -c "from wsn_fusion_ros.filter.tracker import compile_kernels; compile_kernels()"
 	touch $(KERNEL_STAMP)
 
 demo: setup

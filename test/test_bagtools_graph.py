@@ -32,7 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, PointCloud2, Range
 from std_msgs.msg import Header, String
 
-from wsn_fusion_ros import bagio
+from wsn_fusion_ros.bag import bagio
 
 S = 1_000_000_000
 START = 1_700_000_000 * S

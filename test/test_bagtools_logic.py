@@ -6,10 +6,10 @@ import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
 
-from wsn_fusion_ros import bag_play, bag_record, bagio
-from wsn_fusion_ros.bag_graph import from_profile, message_class, to_profile
+from wsn_fusion_ros.bag import bag_play, bag_record, bagio
+from wsn_fusion_ros.bag.bag_graph import from_profile, message_class, to_profile
 from wsn_fusion_ros.cli import strip_ros_args
-from wsn_fusion_ros.bag_plan import (DEFAULT_DEPTH, Pacer, absolute_topic, adapted_qos,
+from wsn_fusion_ros.bag.bag_plan import (DEFAULT_DEPTH, Pacer, absolute_topic, adapted_qos,
                                      is_recorded_by_all, playback_start_ns, select_topics)
 
 S = 1_000_000_000

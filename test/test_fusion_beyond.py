@@ -5,11 +5,11 @@ import numpy as np
 import yaml
 
 from people_detector.detections import Box
-from wsn_fusion_ros.association import assign_detections
+from wsn_fusion_ros.filter.association import assign_detections
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import camera_models
 from wsn_fusion_ros.params import build_config
-from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
+from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from people_detector.detections import Box
-from wsn_fusion_ros.camera import CameraModel, look_at_orientation
-from wsn_fusion_ros.camera_measurement import observe_box
+from wsn_fusion_ros.filter.camera import CameraModel, look_at_orientation
+from wsn_fusion_ros.filter.camera_measurement import observe_box
 from wsn_fusion_ros.params import CameraConfig
 
 K = [500.0, 0, 320.0, 0, 510.0, 240.0, 0, 0, 1]

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from people_detector.detections import Box
-from wsn_fusion_ros import integrity
+from wsn_fusion_ros.filter import integrity
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import camera_models
-from wsn_fusion_ros.image_tracks import BoxTracker, FrameTracks, TrackBinding
-from wsn_fusion_ros.camera_measurement import observe_box
+from wsn_fusion_ros.filter.image_tracks import BoxTracker, FrameTracks, TrackBinding
+from wsn_fusion_ros.filter.camera_measurement import observe_box
 from wsn_fusion_ros.params import ParamError, build_config
-from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
+from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 ANCHORS = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0], "anchors.c": [0.0, 8.0, 2.0],

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from wsn_fusion_ros import bagio
+from wsn_fusion_ros.bag import bagio
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import CSV_HEADER
 
@@ -121,7 +121,7 @@ def test_cli_errors_are_one_line_exit_2(tmp_path):
 
 def test_simulate_is_seeded_and_writes_the_contract_topics(tmp_path):
     for name in ("a", "b"):
-        done = run_cli("wsn_fusion_ros.simulate", "--scenario", "hallway_towards", "--seed", "5",
+        done = run_cli("wsn_fusion_ros.sim.simulate", "--scenario", "hallway_towards", "--seed", "5",
                        "--output", str(tmp_path / name))
         assert done.returncode == 0, done.stderr
     messages = {n: [(m.topic, m.log_time_ns, bagio.TYPESTORE.serialize_cdr(m.msg, m.msgtype).tobytes())

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
-from wsn_fusion_ros import ekf, motion
-from wsn_fusion_ros.ranges import multilaterate, predicted_range, range_jacobian
+from wsn_fusion_ros.filter import ekf, motion
+from wsn_fusion_ros.filter.ranges import multilaterate, predicted_range, range_jacobian
 
 ANCHOR = np.array([0.0, 2.0, 2.2])
 
@@ -129,7 +129,7 @@ def test_gate_rejects_5m_outlier_and_keeps_1_sigma_range():
 
 
 def test_multilateration_start_does_not_take_the_mirror_image_behind_a_wall():
-    from wsn_fusion_ros.simulation import SCENARIOS, simulate
+    from wsn_fusion_ros.sim.simulation import SCENARIOS, simulate
 
     scenario = SCENARIOS["hallway_away"](3)  # this seed's first ranges fool a single start
     first = simulate(scenario).ranges["tag_1"][:10]
@@ -140,7 +140,7 @@ def test_multilateration_start_does_not_take_the_mirror_image_behind_a_wall():
 
 
 def test_window_update_is_the_batch_update_of_the_n_latest_ranges_weighted_by_age():
-    from wsn_fusion_ros.tracker import NO_CAMERA_ROWS, RangeWindow, _window_update
+    from wsn_fusion_ros.filter.tracker import NO_CAMERA_ROWS, RangeWindow, _window_update
 
     rng = np.random.default_rng(5)
     anchors = rng.uniform([0, 0, 2], [2.5, 20, 2.5], size=(8, 3))
@@ -177,7 +177,7 @@ def test_multilateration_results_are_shared_but_not_aliased():
 
 
 def test_range_step_is_predict_then_gated_scalar_update():
-    from wsn_fusion_ros.tracker import _range_step
+    from wsn_fusion_ros.filter.tracker import _range_step
 
     rng = np.random.default_rng(9)
     for _ in range(20):
@@ -193,7 +193,7 @@ def test_range_step_is_predict_then_gated_scalar_update():
 
 
 def test_compiled_linear_algebra_matches_numpy():
-    from wsn_fusion_ros.linalg import matmul, matvec, solve_spd
+    from wsn_fusion_ros.filter.linalg import matmul, matvec, solve_spd
 
     rng = np.random.default_rng(4)
     for n in range(1, 9):

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
-from wsn_fusion_ros.live import LiveFusion
+from wsn_fusion_ros.filter.live import LiveFusion
 from wsn_fusion_ros.params import build_config, load_params_file
-from wsn_fusion_ros.stamps import SETTLE_MESSAGES
-from wsn_fusion_ros.tracker import RangeMeasurement, TagTracker
+from wsn_fusion_ros.filter.stamps import SETTLE_MESSAGES
+from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"

@@ -17,7 +17,7 @@ from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos
 from sensor_msgs.msg import CameraInfo, PointCloud2, Range
 from visualization_msgs.msg import MarkerArray
 
-from wsn_fusion_ros import bagio
+from wsn_fusion_ros.bag import bagio
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.fusion_node import FusionNode
 

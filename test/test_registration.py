@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from wsn_fusion_ros.params import ParamError, build_config, load_params_file
-from wsn_fusion_ros.registration import (ALIGHTED, BOARDED, INSIDE, OUTSIDE, UNKNOWN, Registrar,
+from wsn_fusion_ros.filter.registration import (ALIGHTED, BOARDED, INSIDE, OUTSIDE, UNKNOWN, Registrar,
                                          RegistrationConfig, inside_probability, parse_polygon,
                                          point_in_polygon)
 
@@ -189,7 +189,7 @@ def test_live_node_events_equal_evaluate(tmp_path):
     from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, PointCloud2, Range
 
-    from wsn_fusion_ros import bagio
+    from wsn_fusion_ros.bag import bagio
     from wsn_fusion_ros.evaluate import evaluate
     from wsn_fusion_ros.fusion_node import FusionNode
 
@@ -254,9 +254,9 @@ def _spin(executor, seconds):
 
 
 def test_tram_stop_scenario_people_and_params():
-    from wsn_fusion_ros.simulate import scenario_params
-    from wsn_fusion_ros.simulation import SCENARIOS
-    from wsn_fusion_ros.tram import CAR_WIDTH
+    from wsn_fusion_ros.sim.simulate import scenario_params
+    from wsn_fusion_ros.sim.simulation import SCENARIOS
+    from wsn_fusion_ros.sim.tram import CAR_WIDTH
 
     for seed in (1, 2):
         scenario = SCENARIOS["tram_stop"](seed)

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from people_detector.detections import decode
-from wsn_fusion_ros import bagio, simulate as simulate_cli
-from wsn_fusion_ros.crowd import CROWD_CAMERA_POSITION, TrueBox, crowd, true_boxes
-from wsn_fusion_ros.identity import HEADER, identity_rows, read_identity, write_identity
-from wsn_fusion_ros.simulation import (FALSE_POSITIVE, START_STAMP, Person, SimulatedRun,
+from wsn_fusion_ros.bag import bagio
+from wsn_fusion_ros.sim import simulate as simulate_cli
+from wsn_fusion_ros.sim.crowd import CROWD_CAMERA_POSITION, TrueBox, crowd, true_boxes
+from wsn_fusion_ros.sim.identity import HEADER, identity_rows, read_identity, write_identity
+from wsn_fusion_ros.sim.simulation import (FALSE_POSITIVE, START_STAMP, Person, SimulatedRun,
                                        simulate)
 
 SEEDS = (1, 2, 3)

@@ -22,10 +22,10 @@ setup(
     entry_points={
         "console_scripts": [
             "fusion_node = wsn_fusion_ros.fusion_node:main",
-            "simulate = wsn_fusion_ros.simulate:main",
+            "simulate = wsn_fusion_ros.sim.simulate:main",
             "evaluate = wsn_fusion_ros.evaluate:main",
-            "bag_play = wsn_fusion_ros.bag_play:main",
-            "bag_record = wsn_fusion_ros.bag_record:main",
+            "bag_play = wsn_fusion_ros.bag.bag_play:main",
+            "bag_record = wsn_fusion_ros.bag.bag_record:main",
         ],
     },
 )

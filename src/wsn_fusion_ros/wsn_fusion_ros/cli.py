@@ -11,7 +11,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from .bagio import BagError
+from .bag.bagio import BagError
 from .params import ParamError
 
 EXPECTED_ERRORS: tuple[type[Exception], ...] = (ParamError, BagError, OSError, ValueError,

@@ -16,8 +16,8 @@ import yaml
 from . import cli
 from .evaluate import evaluate
 from .graph_demo import emulator_through_driver, play_through_fusion
-from .simulate import scenario_params, write_bag
-from .simulation import SCENARIOS, simulate
+from .sim.simulate import scenario_params, write_bag
+from .sim.simulation import SCENARIOS, simulate
 
 PROG = "demo"
 RUNS = ("hallway_away", "hallway_towards")

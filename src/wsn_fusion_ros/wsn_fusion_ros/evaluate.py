@@ -11,7 +11,7 @@ import numpy as np
 from . import cli
 from .evaluation import (BagData, EvaluationError, camera_models, check_anchors, load_bag, metrics,
                          right_box_fraction, run_fusion, wrong_assignment_fraction, write_estimates)
-from .identity import read_identity
+from .sim.identity import read_identity
 from .params import MODES, build_config, load_params_file
 from .plots import sigma_plot, trajectory_plot
 from . import registration_report

@@ -16,12 +16,12 @@ import numpy as np
 
 from people_detector.detections import Box, DetectionsFormatError, decode
 
-from . import bagio
-from .camera import CameraModel
-from .motion import position, position_covariance
+from .bag import bagio
+from .filter.camera import CameraModel
+from .filter.motion import position, position_covariance
 from .params import FusionConfig
-from .live import LiveFusion
-from .tracker import Estimate, RangeMeasurement
+from .filter.live import LiveFusion
+from .filter.tracker import Estimate, RangeMeasurement
 
 RANGE_TYPE = "sensor_msgs/msg/Range"
 DETECTIONS_TYPE = "sensor_msgs/msg/PointCloud2"

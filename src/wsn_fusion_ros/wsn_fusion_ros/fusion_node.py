@@ -30,15 +30,15 @@ from people_detector.detections import DetectionsFormatError, decode
 from people_detector.imaging import ImageRejected, bgr_to_image_fields, draw_boxes, image_to_bgr
 
 from . import messages
-from .bagio import stamp_seconds
+from .bag.bagio import stamp_seconds
 from .cli import params_file_problem, spin_until_stopped
 from .evaluation import camera_models, range_from_msg, ranges_topic
-from .live import LiveFusion, Output
+from .filter.live import LiveFusion, Output
 from .overlay import draw_tag
-from .registration import OUTSIDE, UNKNOWN, Transition
+from .filter.registration import OUTSIDE, UNKNOWN, Transition
 from .params import (MAIN_CAMERA, NODE_SCHEMA, SCHEMA, ParamError, ParamSpec, build_config,
                      node_settings)
-from .tracker import compile_kernels
+from .filter.tracker import compile_kernels
 
 NAME = "fusion_node"
 READY_LOG = "ready: tracking"  # start-up line, after every publisher and subscription exists

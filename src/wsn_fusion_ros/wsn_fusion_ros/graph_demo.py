@@ -13,7 +13,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from . import bagio
+from .bag import bagio
 from .evaluation import estimates_from_poses, metrics
 from .plots import sigma_plot, trajectory_plot
 

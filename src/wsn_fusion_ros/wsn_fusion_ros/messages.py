@@ -14,9 +14,9 @@ from nav_msgs.msg import Odometry
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .bagio import stamp_parts
-from .motion import position_covariance
-from .tracker import Estimate
+from .bag.bagio import stamp_parts
+from .filter.motion import position_covariance
+from .filter.tracker import Estimate
 
 UNKNOWN_ORIENTATION_VARIANCE = 1e6  # rad^2: "no information" for consumers that read it
 UNKNOWN_VELOCITY_VARIANCE = 1e6

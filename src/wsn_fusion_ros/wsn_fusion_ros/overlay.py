@@ -4,8 +4,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .camera import CameraModel
-from .ranges import tag_point
+from .filter.camera import CameraModel
+from .filter.ranges import tag_point
 
 TAG_COLOUR = (0, 0, 255)  # BGR red, as in the paper's figure
 

@@ -304,7 +304,7 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
         raise ParamError("tag_ids: must be a non-empty list of tag id strings")
     plain = {k: _tuple(v) for k, v in values.items() if "." not in k}
     cameras = (_camera_specs(flat, values) if camera else ())
-    from .registration import registration_config  # it builds on this module
+    from .filter.registration import registration_config  # it builds on this module
     return FusionConfig(anchors=anchors, camera=camera, cameras=cameras,
                         registration=registration_config(flat, values), **plain)
 

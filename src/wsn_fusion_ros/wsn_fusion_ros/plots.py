@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (backend must be chosen first)
 import numpy as np  # noqa: E402
 
-from .motion import position, position_covariance  # noqa: E402
-from .tracker import Estimate  # noqa: E402
+from .filter.motion import position, position_covariance  # noqa: E402
+from .filter.tracker import Estimate  # noqa: E402
 
 Series = dict[str, Sequence[Estimate]]
 STYLE = {"wsn": ("tab:red", "WSN only"), "fused": ("tab:blue", "WSN + camera")}

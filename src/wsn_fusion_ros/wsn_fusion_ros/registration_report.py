@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .registration import INSIDE, OUTSIDE, RegistrationConfig, Transition, point_in_polygon
+from .filter.registration import INSIDE, OUTSIDE, RegistrationConfig, Transition, point_in_polygon
 
 EARLY_S = 1.0  # s an event may precede the true crossing and still match it
 CSV_HEADER = ("filter", "tag_id", "event", "previous", "state", "crossing_stamp", "probability",

@@ -20,9 +20,9 @@ import numpy as np
 
 from people_detector.detections import Box
 
-from .camera import CameraModel, look_at_orientation
-from .params import MAIN_CAMERA
-from .tracker import RangeMeasurement
+from ..filter.camera import CameraModel, look_at_orientation
+from ..params import MAIN_CAMERA
+from ..filter.tracker import RangeMeasurement
 
 START_STAMP = 1_700_000_000.0
 FALSE_POSITIVE = "false_positive"

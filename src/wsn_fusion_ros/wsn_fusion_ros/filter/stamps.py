@@ -6,9 +6,10 @@ device clock, a bag replayed on wall time, a bag played faster than real time) i
 reported, not punished, and a minority of mis-stamped messages cannot move it. A message whose
 stamp is more than `max_future_s` ahead of, or `max_age_s` behind, what that offset predicts is
 rejected, and so are a new source's first SETTLE_MESSAGES - 1 messages (a first message stamped
-an hour ahead must not set the offset). When the offset itself moves by more than `max_age_s` (most messages agree that the
-source's clock stepped: a looped bag, a device reset) the source has jumped and the filters
-start again; so does a node clock that goes back.
+an hour ahead must not set the offset). When the offset itself moves by more than `max_age_s`
+(most messages agree that the source's clock stepped: a looped bag, a device reset) the source
+has jumped: its offset is learned anew and a tag's filters start again (module live); all
+filters start again when the node's clock goes back.
 """
 from __future__ import annotations
 
@@ -59,9 +60,9 @@ class StampPolicy:
         clock.settled = clock.offset
         return JUMPED if jumped else ACCEPTED
 
-    def accept_first(self, source: str, stamp: float, now: float) -> None:
-        """Start a source's clock from a message already judged consistent (after a jump)."""
-        clock = self.sources.setdefault(source, SourceClock(self.window))
+    def restart(self, source: str, stamp: float, now: float) -> None:
+        """Learn a source's clock anew from a message consistent with its stepped offset."""
+        clock = self.sources[source] = SourceClock(self.window)
         clock.offsets.append(now - stamp)
         clock.settled = clock.offset
 

@@ -22,7 +22,7 @@ from people_detector.detections import Box
 from . import ekf
 from .camera import CameraModel
 from .camera_measurement import observe_box
-from .params import CameraConfig
+from ..params import CameraConfig
 
 
 def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.ndarray) -> float:

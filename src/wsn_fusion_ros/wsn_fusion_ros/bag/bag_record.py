@@ -15,7 +15,7 @@ from typing import Sequence
 import rclpy
 from rclpy.node import Node
 
-from . import cli
+from .. import cli
 from .bag_graph import from_profile, message_class, to_profile
 from .bag_plan import absolute_topic, adapted_qos, is_recorded_by_all
 from .bagio import BagWriter

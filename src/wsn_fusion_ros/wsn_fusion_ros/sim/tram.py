@@ -22,7 +22,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .camera import CameraModel
+from ..filter.camera import CameraModel
 from .crowd import DetectorModel, _clip, _union, true_boxes, _true_box
 from .simulation import Person, Scenario
 

@@ -11,9 +11,11 @@ import yaml
 
 from people_detector import detections
 
-from . import bagio, cli
+from ..bag import bagio
+
+from .. import cli
 from .identity import identity_rows, write_identity
-from .params import NODE_NAME
+from ..params import NODE_NAME
 from .simulation import SCENARIOS, Scenario, SimulatedRun, simulate
 from .tram import registration_params as tram_registration
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from people_detector.detections import Box
 
-from .camera import CameraModel
+from ..filter.camera import CameraModel
 from .simulation import FALSE_POSITIVE, START_STAMP, Frames, Person, Scenario
 
 CROWD_ANCHORS = {

@@ -23,7 +23,7 @@ from . import ekf, integrity, motion
 from .camera import CameraModel
 from .camera_measurement import CameraObservation, observe_box
 from .image_tracks import FrameTracks, TrackBinding
-from .params import FusionConfig
+from ..params import FusionConfig
 from .ranges import multilaterate, predicted_range, range_jacobian
 
 

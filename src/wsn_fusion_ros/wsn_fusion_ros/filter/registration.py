@@ -22,7 +22,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 import numpy as np
 from scipy.special import owens_t
 
-from .params import ZONE_PREFIX, ParamError
+from ..params import ZONE_PREFIX, ParamError
 
 UNKNOWN, INSIDE, OUTSIDE = "unknown", "inside", "outside"
 BOARDED, ALIGHTED = "boarded", "alighted"

@@ -20,7 +20,7 @@ from people_detector.detections import Box
 
 from .camera import CameraModel
 from .motion import STATE_DIM
-from .params import CameraConfig
+from ..params import CameraConfig
 from .ranges import tag_point
 
 POSITION_COLUMNS = [0, 2]

@@ -21,7 +21,9 @@ from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from . import bagio, cli
+from . import bagio
+
+from .. import cli
 from .bag_graph import message_class, to_profile
 from .bag_plan import CLOCK_TOPIC, Pacer, adapted_qos, playback_start_ns, select_topics
 

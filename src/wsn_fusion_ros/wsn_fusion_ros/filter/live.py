@@ -8,8 +8,10 @@ than what was already applied to its tag (a frame: to every tag) is dropped and 
 of other tags do not make it late. Before that, each stamp is judged against
 the node's clock (module `stamps`; in `evaluate` the bag's log time is the clock) and each range
 against the site's extent; what fails is rejected with a counted reason. Time goes back when the
-node's clock does by more than `time_jump` seconds, or when a source's clock has stepped (a looped
-bag on wall time): every filter starts again, as robot_localization's reset_on_time_jump.
+node's clock does by more than `time_jump` seconds: every filter starts again, as
+robot_localization's reset_on_time_jump. When one source's clock has stepped (a looped bag on
+wall time, a device reset) that source's offset is learned anew and, for a tag's ranges, that
+tag's filters start again.
 With registration zones every applied estimate also feeds the tag's registrar (module
 `registration`, fused and WSN-only alike); `registration.take()` hands out the transitions.
 """
@@ -28,7 +30,7 @@ from .association import assign_detections
 from .camera import CameraModel
 from .image_tracks import BoxTracker
 from .motion import position, position_covariance
-from .params import FusionConfig
+from ..params import FusionConfig
 from .registration import Registration
 from .stamps import FUTURE, JUMPED, STALE, UNSETTLED, StampPolicy
 from .tracker import Estimate, RangeMeasurement, TagTracker
@@ -110,9 +112,10 @@ class LiveFusion:
         if verdict in (FUTURE, STALE, UNSETTLED):
             self.counts[f"rejected_{'ranges' if kind == RANGE else 'detections'}.{verdict}"] += 1
             return []
-        if verdict == JUMPED:
-            self._reset()
-            self.stamps.accept_first(source, stamp, now)
+        if verdict == JUMPED:  # the source's clock stepped; its tag starts again (a camera's
+            if kind == RANGE:  # frames older than the filters' state are refused anyway)
+                self._restart_tag(payload[0])
+            self.stamps.restart(source, stamp, now)
         if self._late(stamp, [payload[0]] if kind == RANGE else list(self.fused)):
             self.counts["dropped_late"] += 1
             return []
@@ -130,6 +133,17 @@ class LiveFusion:
         if self.registration:
             self.registration.reset()
         self.last_applied, self.last_clock = {}, None
+
+    def _restart_tag(self, tag_id: str) -> None:
+        """Forget one tag's filters and queued ranges (its range source jumped)."""
+        self.counts["time_jump_resets"] += 1
+        self.fused[tag_id].reset()
+        self.wsn[tag_id].reset()
+        self._queue = [e for e in self._queue if not (e[1] == RANGE and e[4][0] == tag_id)]
+        heapq.heapify(self._queue)
+        self.last_applied.pop(tag_id, None)
+        if self.registration:
+            self.registration.lost(tag_id)
 
     def _late(self, stamp: float, tags: Sequence[str]) -> bool:
         """Older than what was applied to every tag it is for: a range only waits for its own

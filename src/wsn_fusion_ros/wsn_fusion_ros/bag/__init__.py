@@ -1,0 +1,1 @@
+"""rosbag2 tools: reading and writing bags (rosbags) and playing/recording them through DDS."""
