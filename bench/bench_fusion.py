@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from wsn_fusion_ros import ekf
+from wsn_fusion_ros.filter import ekf
 from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
 from wsn_fusion_ros.params import build_config, load_params_file
-from wsn_fusion_ros.ranges import multilaterate, predicted_range, range_jacobian
+from wsn_fusion_ros.filter.ranges import multilaterate, predicted_range, range_jacobian
 
 ROOT = Path(__file__).resolve().parents[1]
 ANCHOR = (0.0, 2.0, 2.2)

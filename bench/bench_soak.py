@@ -37,7 +37,7 @@ from rosgraph_msgs.msg import Clock
 
 from graph_harness import ANCHORS, Harness, cpu_seconds, diagnostics_counts, params_yaml, \
     range_message, rss_kib
-from wsn_fusion_ros.bag_play import CLOCK_QOS
+from wsn_fusion_ros.bag.bag_play import CLOCK_QOS
 from wsn_fusion_ros.graph_demo import exe, private_ros_env, process
 
 SOAK_TAGS, SOAK_RATE = 10, 25.0

@@ -19,7 +19,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Range
 
-from wsn_fusion_ros.stamps import FUTURE, STALE, UNSETTLED
+from wsn_fusion_ros.filter.stamps import FUTURE, STALE, UNSETTLED
 
 # The same QoS as fusion_node: ranges in with sensor-data QoS, fused_pose out reliable depth 10.
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)

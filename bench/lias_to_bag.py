@@ -17,8 +17,8 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
-from wsn_fusion_ros import bagio
-from wsn_fusion_ros.simulate import T, header
+from wsn_fusion_ros.bag import bagio
+from wsn_fusion_ros.sim.simulate import T, header
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "uwb-lias-planar"
 ANCHORS = [(-3.4203, 3.0053, 1.0442), (0.0016, 3.0110, 1.0446), (3.6056, 2.9795, 1.0463),
