@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from fixtures.vehicle_listener import READY_LINE
+from wsn_fusion_ros.bag.bag_play import PLAYING_LOG
 from wsn_fusion_ros.fusion_node import READY_LOG
 from wsn_fusion_ros.graph_demo import exe, play_args, private_ros_env, process, wait_for_output
 
@@ -50,7 +51,7 @@ def test_detector_killed_and_restarted_fusion_goes_on_and_the_camera_comes_back(
         player = stack.enter_context(process(play_args(BAG, 1, "--topics", "/tags/tag_1/ranges",
                                                        "/camera/camera_info"), env,
                                              tmp_path / "play.log"))
-        wait_for_output(player, tmp_path / "play.log", "waiting for a subscriber")
+        wait_for_output(player, tmp_path / "play.log", f"{PLAYING_LOG} ")
         time.sleep(5.0)
         detector.kill()
         killed = time.monotonic()
@@ -109,7 +110,7 @@ def test_fusion_node_restarted_while_data_flows(tmp_path):
         listen(stack, env, tmp_path)
         player = stack.enter_context(process(play_args(BAG, 1, "--topics", *FUSION_INPUTS), env,
                                              tmp_path / "play.log"))
-        wait_for_output(player, tmp_path / "play.log", "waiting for a subscriber")
+        wait_for_output(player, tmp_path / "play.log", f"{PLAYING_LOG} ")
         time.sleep(5.0)
         first.kill()
         killed = time.monotonic()

@@ -30,6 +30,7 @@ from .bag_plan import CLOCK_TOPIC, Pacer, adapted_qos, playback_start_ns, select
 PROG = "bag_play"
 ACK_TIMEOUT = 2.0  # s, for the last reliable messages at the end
 LINGER = 0.5  # s, for the last best-effort messages at the end
+PLAYING_LOG = "playing"  # logged once subscribers are matched, before the first message
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclcpp ClockQoS
 
 
@@ -170,6 +171,7 @@ def play(args: argparse.Namespace, argv: Sequence[str]) -> None:
         if args.wait_for_subscribers and not player.wait_for_subscribers(args.wait_timeout):
             return
         wall_start = time.monotonic() + args.delay
+        node.get_logger().info(f"{PLAYING_LOG} {args.bag} at rate {args.rate:g} in {args.delay:g} s")
         while player.play_once(wall_start) and args.loop and rclpy.ok():
             wall_start = time.monotonic()
         if rclpy.ok():  # played through, not stopped by a signal
