@@ -93,11 +93,15 @@ class DetectorModel:
                 identities.append(tuple(label for _, label in seen))
         return frames, identities
 
+    def _in_view(self, scenario: Scenario, camera: CameraModel, t: float) -> dict[int, TrueBox]:
+        """The true boxes of the people the camera can see at time t (all fully in the frame)."""
+        return true_boxes(scenario, camera, t)
+
     def _people_boxes(self, scenario: Scenario, camera: CameraModel, t: float,
                       missing: np.ndarray, errors: np.ndarray,
                       rng: np.random.Generator) -> list[tuple[Box, str]]:
         """The boxes of the people in view at time t, each with its identity label."""
-        truth = true_boxes(scenario, camera, t)
+        truth = self._in_view(scenario, camera, t)
         seen = []
         for members, cover in self._groups(truth, rng):
             if missing[members[0]] or (len(members) == 1 and rng.random() < cover):

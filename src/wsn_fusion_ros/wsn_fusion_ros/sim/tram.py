@@ -23,7 +23,7 @@ from functools import cached_property
 import numpy as np
 
 from ..filter.camera import CameraModel
-from .crowd import DetectorModel, _clip, _union, true_boxes, _true_box
+from .crowd import DetectorModel, true_boxes, _true_box
 from .simulation import Person, Scenario
 
 CAR_WIDTH, CAR_LENGTH = 2.65, 30.0
@@ -88,22 +88,11 @@ class TramDetector(DetectorModel):
     open_from: float = DOORS_OPEN_AT
     open_until: float = DOORS_OPEN_AT + 30.0
 
-    def _people_boxes(self, scenario: Scenario, camera: CameraModel, t: float,
-                      missing: np.ndarray, errors: np.ndarray,
-                      rng: np.random.Generator) -> list:
+    def _in_view(self, scenario: Scenario, camera: CameraModel, t: float) -> dict:
+        """The crowd detector's people in view, less those the car's walls hide."""
         centre = (-camera.R.T @ camera.t)[:2]
-        truth = {k: box for k, box in true_boxes(scenario, camera, t).items()
-                 if self.visible(centre, scenario.people[k].body(t), t)}
-        seen = []
-        for members, cover in self._groups(truth, rng):
-            if missing[members[0]] or (len(members) == 1 and rng.random() < cover):
-                continue
-            boxes = [self._measured(truth[k].box, errors[k]) for k in members]
-            score = 0.3 + 0.7 * rng.beta(5.0, 2.0) * (1.0 - 0.5 * cover)
-            label = "+".join(scenario.person_label(k) for k in members)
-            seen.append((_clip(_union(boxes, score), scenario.image_size),
-                         label if len(members) == 1 else f"merged:{label}"))
-        return seen
+        return {k: box for k, box in true_boxes(scenario, camera, t).items()
+                if self.visible(centre, scenario.people[k].body(t), t)}
 
     def visible(self, camera_xy: np.ndarray, person_xy: np.ndarray, t: float) -> bool:
         """Whether a person at a floor point is seen from a camera inside the car at time t."""
