@@ -20,11 +20,14 @@ ANCHORS = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0], "anchors.
 CAMERA = {"camera.position": [2.0, -1.0, 1.0], "camera.orientation": [0.7071068, 0.0, 0.0, -0.7071068],
           "camera.measurement": "pixel", "camera.box_centre_height": 1.0}
 
+# these tests set 4-element motion states by hand: white ranges, no range error states
+WHITE_RANGES = {"range_errors.bias": "none", "range_errors.correlated_sigma": 0.0}
+
 
 def twins(**settings):
     """A fused tracker and its radio-only twin, both started at (2, 5) with the same state."""
-    config = build_config({**ANCHORS, **CAMERA, "start": "fixed", "initial_position": [2.0, 5.0],
-                           **settings})
+    config = build_config({**ANCHORS, **CAMERA, **WHITE_RANGES, "start": "fixed",
+                           "initial_position": [2.0, 5.0], **settings})
     twin = TagTracker(dataclasses.replace(config, camera=None), None)
     fused = TagTracker(config, camera_models(config, {}), radio=twin)
     for tracker in (twin, fused):

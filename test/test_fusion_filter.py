@@ -4,7 +4,10 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
 from wsn_fusion_ros.filter import ekf, motion
+from wsn_fusion_ros.filter.range_errors import NO_COLUMNS
 from wsn_fusion_ros.filter.ranges import multilaterate, predicted_range, range_jacobian
+
+NONE = motion.NO_ERROR_STATES
 
 ANCHOR = np.array([0.0, 2.0, 2.2])
 
@@ -24,7 +27,7 @@ def test_process_noise_is_eq10():
 
 
 def test_predict_moves_position_by_velocity():
-    x, P = motion.predict(np.array([1.0, 2.0, 3.0, -1.0]), np.eye(4), 0.5, 0.1)
+    x, P = motion.predict(np.array([1.0, 2.0, 3.0, -1.0]), np.eye(4), 0.5, 0.1, NONE, NONE)
     assert np.allclose(x, [2.0, 2.0, 2.5, -1.0])
     assert P[0, 0] > 1.0 and np.allclose(P, P.T)
 
@@ -102,7 +105,7 @@ def test_covariance_stays_symmetric_positive_definite_over_1e5_updates():
     x, P = tag + np.array([0.5, 0, -0.5, 0]), np.eye(4)
     worst_asymmetry = 0.0
     for k in range(100_000):
-        x, P = motion.predict(x, P, 0.033, 0.5)
+        x, P = motion.predict(x, P, 0.033, 0.5, NONE, NONE)
         anchor = anchors[k % 5]
         sigma = rng.uniform(0.05, 0.7)
         measured = predicted_range(tag, anchor, 1.0) + rng.normal(0, sigma)
@@ -155,13 +158,14 @@ def test_window_update_is_the_batch_update_of_the_n_latest_ranges_weighted_by_ag
     y = distances[latest] - [predicted_range(x, a, 1.0) for a in anchors[latest]]
     R = np.diag(variances[latest] + [2.0, 1.0, 0.0])  # w_i = n - i, oldest first (Eq. 11)
     expected = ekf.update(x, P, y, H, R)
-    ours = _window_update(x, P, 0.0, 0.5, *window.ring(), 1.0, *NO_CAMERA_ROWS)
+    ours = _window_update(x, P, 0.0, 0.5, NONE, NONE, *window.ring(), 1.0, *NO_CAMERA_ROWS)
     assert np.allclose(ours[0], expected[0], atol=1e-12) and np.allclose(ours[1], expected[1])
 
     camera_y, camera_H, camera_R = np.array([0.4]), np.array([[1.0, 0, 0, 0]]), np.array([[0.04]])
     expected = ekf.update(x, P, np.append(y, camera_y), np.vstack([H, camera_H]),
                           np.diag(np.append(np.diag(R), 0.04)))
-    ours = _window_update(x, P, 0.0, 0.5, *window.ring(), 1.0, camera_y, camera_H, camera_R)
+    ours = _window_update(x, P, 0.0, 0.5, NONE, NONE, *window.ring(), 1.0, camera_y, camera_H,
+                          camera_R)
     assert np.allclose(ours[0], expected[0], atol=1e-12) and np.allclose(ours[1], expected[1])
 
 
@@ -183,10 +187,14 @@ def test_range_step_is_predict_then_gated_scalar_update():
     for _ in range(20):
         x, P = rng.normal(size=4), _random_spd(rng)
         dt, distance, variance = rng.uniform(0, 0.2), rng.uniform(1, 8), rng.uniform(0.05, 0.5)
-        xp, Pp = motion.predict(x, P, dt, 0.5)
+        xp, Pp = motion.predict(x, P, dt, 0.5, NONE, NONE)
         expected = ekf.update_scalar(xp, Pp, distance - predicted_range(xp, ANCHOR, 1.0),
                                      range_jacobian(xp, ANCHOR, 1.0), variance, 10.83)
-        x_new, P_new, accepted = _range_step(x, P, dt, 0.5, ANCHOR, distance, variance, 1.0, 10.83)
+        x_new, P_new, accepted, innovation, hph = _range_step(
+            x, P, dt, 0.5, NONE, NONE, ANCHOR, NO_COLUMNS, distance, variance, 1.0, 10.83)
+        h = range_jacobian(xp, ANCHOR, 1.0)
+        assert innovation == pytest.approx(distance - predicted_range(xp, ANCHOR, 1.0))
+        assert hph == pytest.approx(h @ Pp @ h)
         assert accepted == (expected is not None)
         assert np.allclose(x_new, expected[0] if accepted else xp, atol=1e-12)
         assert np.allclose(P_new, expected[1] if accepted else Pp, atol=1e-12)

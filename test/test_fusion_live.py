@@ -138,7 +138,7 @@ def test_predicted_output_moves_with_velocity_and_leaves_filter_alone():
                            "camera.enabled": False, "start": "fixed"})
     tracker = TagTracker(dataclasses.replace(config), None)
     tracker.add_range(RangeMeasurement(10.0, "a", 2.0, 0.01))
-    tracker.x = np.array([1.0, 0.5, 1.0, 0.0])
+    tracker.x = np.concatenate([[1.0, 0.5, 1.0, 0.0], tracker.x[4:]])
     ahead = tracker.predicted(12.0)
     assert ahead.x[0] == pytest.approx(2.0)
     assert ahead.P[0, 0] > tracker.P[0, 0]

@@ -38,7 +38,8 @@ def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = 
     _check(bag, config, flat, data)
     cameras = camera_models(config, data.camera_infos)
     transitions: list = []
-    series, counts = run_fusion(config, cameras, data, transitions)
+    learned: dict = {}
+    series, counts = run_fusion(config, cameras, data, transitions, learned)
     output_dir.mkdir(parents=True, exist_ok=True)
     per_tag = {}
     for tag, tag_series in series.items():
@@ -50,6 +51,7 @@ def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = 
     result["mode"] = config.mode
     result["fused_to_wsn_rmse_2d"] = _ratio(result["fused"]["rmse_2d"], result["wsn"]["rmse_2d"])
     result["counts"] = _counts(sum(counts.values(), Counter()), data)
+    result["range_errors"] = learned
     if cameras:
         result["wrong_assignment_fraction"] = wrong_assignment_fraction(
             series, data.truth, cameras, BODY_CENTRE_HEIGHT)

@@ -102,11 +102,12 @@ def _add_frame(data: BagData, cloud: Any) -> bool:
 
 
 def run_fusion(config: FusionConfig, cameras: dict[str, CameraModel], data: BagData,
-               transitions: list | None = None
+               transitions: list | None = None, range_errors: dict | None = None
                ) -> tuple[dict[str, dict[str, list[Estimate]]], dict[str, Counter]]:
     """The live loop (LiveFusion) over the bag in stamp order, the bag's log time as the clock
     that stamps are judged against. With registration zones in the config and a `transitions`
-    list, the registration transitions (module `registration`) are appended to it.
+    list, the registration transitions (module `registration`) are appended to it; a
+    `range_errors` dict receives what the filters learned about the ranges at the end.
 
     Returns {tag: {"fused": [...], "wsn": [...]}} and each tag's fused-filter counts, with the
     live loop's own (stamp and plausibility rejections, resets) under "live".
@@ -125,6 +126,8 @@ def run_fusion(config: FusionConfig, cameras: dict[str, CameraModel], data: BagD
             series[output.tag_id][output.filter].append(output.estimate)
     if transitions is not None and fusion.registration:
         transitions += fusion.registration.take()
+    if range_errors is not None:
+        range_errors.update(fusion.range_errors())
     return series, {**{tag: fusion.fused[tag].counts for tag in config.tag_ids},
                     "live": fusion.counts}
 

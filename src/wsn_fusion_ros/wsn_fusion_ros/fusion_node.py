@@ -333,11 +333,21 @@ class FusionNode(Node):
             if tracker.initialised:
                 values["sigma_x_m"] = f"{tracker.P[0, 0] ** 0.5:.3f}"
                 values["sigma_y_m"] = f"{tracker.P[2, 2] ** 0.5:.3f}"
+            values.update(_range_error_values(self.fusion.wsn[tag_id].range_errors()))
             status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
             array_msg.status.append(status)
         self.diagnostics_pub.publish(array_msg)
         if self.fusion.registration:
             self._publish_registration_state()  # the probabilities, refreshed
+
+
+def _range_error_values(learned: dict[str, dict[str, float]]) -> dict[str, str]:
+    """Diagnostic values of what the radio-only filter learned per anchor (module range_errors):
+    range_bias_m.<anchor>, range_bias_sigma_m.<anchor>, range_noise_sigma_m.<anchor>."""
+    names = {"bias_m": "range_bias_m", "bias_sigma_m": "range_bias_sigma_m",
+             "noise_sigma_m": "range_noise_sigma_m"}
+    return {f"{names[key]}.{anchor}": f"{value:.3f}" for anchor, values in sorted(learned.items())
+            for key, value in values.items()}
 
 
 def _event_message(transition: Transition) -> DiagnosticArray:

@@ -24,6 +24,7 @@ CAMERA_POSE_KEYS = ("frame_id", "position", "orientation", "intrinsics", "distor
 MODES = ("paper", "sequential")
 CAMERA_MEASUREMENTS = ("paper", "image_plane", "pixel")
 STARTS = ("multilateration", "fixed")
+RANGE_BIASES = ("common", "per_anchor", "none")
 
 
 class ParamError(ValueError):
@@ -99,6 +100,23 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "filter was reset to its radio-only twin", _non_negative),
     ParamSpec("reset_after_rejections", int, 30, "consecutive gated ranges that re-start the filter "
               "by multilateration (0 never)", _non_negative),
+    # range errors (module filter.range_errors; sequential mode): learned online per anchor
+    ParamSpec("range_errors.bias", str, "common", "range bias states: one common to all anchors "
+              "(the tag's delay), one per_anchor, or none", _one_of(RANGE_BIASES)),
+    ParamSpec("range_errors.bias_sigma", float, 0.05, "prior standard deviation of a range bias "
+              "state, m (0: no bias states)", _non_negative),
+    ParamSpec("range_errors.bias_walk", float, 0.0, "random-walk drift of a range bias, "
+              "m/sqrt(s) (0: a constant bias)", _non_negative),
+    ParamSpec("range_errors.correlated_sigma", float, 0.18, "stationary standard deviation of "
+              "each anchor's correlated range error (multipath as the tag moves), m (0: none)",
+              _non_negative),
+    ParamSpec("range_errors.correlated_time", float, 1.0, "time constant of the correlated range "
+              "error, s", _positive),
+    ParamSpec("range_errors.noise_window", int, 300, "white range noise learned per anchor from "
+              "the innovations, averaged over about this many ranges (0: use each Range's "
+              "variance or range_sigma as given)", _non_negative),
+    ParamSpec("range_errors.min_sigma", float, 0.1, "floor of the learned white range noise, m",
+              _positive),
     ParamSpec("camera.enabled", bool, True, "fuse camera detections (false: ranges only)"),
     ParamSpec("camera.frame_id", str, "camera_optical", "camera optical frame id of detections"),
     ParamSpec("camera.position", list, [0.0, 0.0, 1.0], "optical frame origin in the world, m",
@@ -189,6 +207,19 @@ class CameraConfig:
     track_max_gap: float = 1.0
 
 @dataclass(frozen=True)
+class RangeErrorConfig:
+    """Range error states and noise learning (module filter.range_errors), metres and seconds."""
+
+    bias: str
+    bias_sigma: float
+    bias_walk: float
+    correlated_sigma: float
+    correlated_time: float
+    noise_window: int
+    min_sigma: float
+
+
+@dataclass(frozen=True)
 class CameraSpec:
     """One camera: its name (topic namespace: `<name>/detections`), optical frame id and pose."""
 
@@ -234,6 +265,7 @@ class FusionConfig:
     max_future_s: float = 1.0
     max_age_s: float = 3.0
     registration: Any = None  # registration.RegistrationConfig, or None without zones
+    range_errors: RangeErrorConfig | None = None  # None: white range noise as given
 
     @property
     def max_range(self) -> float:
@@ -305,7 +337,9 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
     plain = {k: _tuple(v) for k, v in values.items() if "." not in k}
     cameras = (_camera_specs(flat, values) if camera else ())
     from .filter.registration import registration_config  # it builds on this module
-    return FusionConfig(anchors=anchors, camera=camera, cameras=cameras,
+    range_errors = RangeErrorConfig(**{f.split(".", 1)[1]: values[f] for f in values
+                                       if f.startswith("range_errors.")})
+    return FusionConfig(anchors=anchors, camera=camera, cameras=cameras, range_errors=range_errors,
                         registration=registration_config(flat, values), **plain)
 
 

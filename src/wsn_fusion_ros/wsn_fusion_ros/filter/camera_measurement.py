@@ -19,7 +19,6 @@ import numpy as np
 from people_detector.detections import Box
 
 from .camera import CameraModel
-from .motion import STATE_DIM
 from ..params import CameraConfig
 from .ranges import tag_point
 
@@ -58,7 +57,7 @@ def observe_box(
     if config.measurement == "pixel":
         return _pixel_observation(box, pixel, x_pred, camera, config, camera_frame)
     point = camera.back_project(pixel, lam)
-    H = np.zeros((1, STATE_DIM))
+    H = np.zeros((1, len(x_pred)))
     if config.measurement == "paper":
         H[0, 0] = 1.0
         return CameraObservation(np.array([point[0] - x_pred[0]]), H,
@@ -76,7 +75,7 @@ def _pixel_observation(box: Box, pixel: np.ndarray, x_pred: np.ndarray, camera: 
     body = np.array([x_pred[0], x_pred[2], config.box_centre_height])
     predicted, _ = camera.project(body)
     J = camera.projection_jacobian(body)[:, :2]
-    H = np.zeros((2, STATE_DIM))
+    H = np.zeros((2, len(x_pred)))
     H[:, POSITION_COLUMNS] = J
     R = np.eye(2) * config.sigma_pixels**2 + J @ J.T * config.sigma_tag_offset**2
     return CameraObservation(pixel - predicted, H, R, box, camera_frame)

@@ -59,7 +59,11 @@ def update_scalar(
 @njit(cache=True)
 def joseph_scalar(x, P, innovation, h, r, gate):  # pragma: no cover  (compiled by numba)
     """The kernel of `update_scalar` for compiled callers: (x, P, accepted), the gate applied to
-    innovation^2 / s (Eq. 3-5 and the Joseph form of Eq. 6, written out as loops)."""
+    innovation^2 / s (Eq. 3-5 and the Joseph form of Eq. 6).
+
+    For one row h the Joseph form needs no matrix product: with M = (I - K h) P = P - K (P h)^T,
+    (I - K h) P (I - K h)^T + r K K^T = M - (M h) K^T + r K K^T, O(n^2) for n states.
+    """
     n = x.shape[0]
     PHt = np.zeros(n)
     for i in range(n):
@@ -71,22 +75,19 @@ def joseph_scalar(x, P, innovation, h, r, gate):  # pragma: no cover  (compiled 
     if gate > 0.0 and innovation * innovation > gate * s:
         return x, P, False
     K = PHt / s
-    I_KH = np.eye(n)
+    M = np.empty((n, n))
     for i in range(n):
         for j in range(n):
-            I_KH[i, j] -= K[i] * h[j]
-    AP = np.zeros((n, n))
+            M[i, j] = P[i, j] - K[i] * PHt[j]
+    Mh = np.zeros(n)
     for i in range(n):
         for j in range(n):
-            for m in range(n):
-                AP[i, j] += I_KH[i, m] * P[m, j]
+            Mh[i] += M[i, j] * h[j]
     P_new = np.empty((n, n))
     for i in range(n):
-        for j in range(n):
-            value = r * K[i] * K[j]
-            for m in range(n):
-                value += AP[i, m] * I_KH[j, m]
-            P_new[i, j] = value
+        for j in range(i + 1):  # symmetric by construction; rounding would make it drift
+            P_new[i, j] = P_new[j, i] = (M[i, j] - Mh[i] * K[j] + M[j, i] - Mh[j] * K[i]) / 2.0 \
+                + r * K[i] * K[j]
     return x + K * innovation, P_new, True
 
 

@@ -71,6 +71,12 @@ class LiveFusion:
         self.registration = (Registration(config.registration, config.tag_ids)
                              if config.registration else None)
 
+    def range_errors(self) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
+        """What each tag's filters learned about its ranges (TagTracker.range_errors):
+        {tag: {"wsn": {anchor: {...}}, "fused": {...}}}."""
+        return {tag: {"wsn": self.wsn[tag].range_errors(), "fused": self.fused[tag].range_errors()}
+                for tag in self.config.tag_ids}
+
     def set_camera(self, frame_id: str, camera: CameraModel) -> None:
         """New model of a configured camera (e.g. intrinsics from a CameraInfo), for every tag."""
         for tracker in self.fused.values():

@@ -1,8 +1,8 @@
-"""Constant-velocity motion model of the tag: state x = (s_x, v_x, s_y, v_y), metres and m/s (Eq. 8)."""
+"""Constant-velocity motion model of the tag: state x = (s_x, v_x, s_y, v_y), metres and m/s (Eq. 8),
+followed by any range error states (module range_errors)."""
 import numpy as np
 from numba import njit
 
-from .linalg import matmul, matvec
 
 STATE_DIM = 4
 POSITION_INDEX = (0, 2)
@@ -28,11 +28,50 @@ def process_noise(dt: float, q: float) -> np.ndarray:
 
 
 @njit(cache=True)
-def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
-    """EKF predict, Eq. 2 and 7: x = F x, P = F P F^T + Q (float arrays; compiled, as numpy's
-    per-call overhead dominates 4x4 arithmetic)."""
-    F = transition_matrix(dt)
-    return matvec(F, x), matmul(matmul(F, P), F.T) + process_noise(dt, q)
+def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float, error_decay: np.ndarray,
+            error_noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """EKF predict, Eq. 2 and 7: x = F x, P = F P F^T + Q, for the motion state and the range
+    error states after it (module range_errors; none: empty arrays).
+
+    F is Eq. 9 on the motion state and exp(-dt * error_decay[k]) on error state k (1 for a
+    random walk, decay 0); Q is Eq. 10 plus, per error state, error_noise[k] * dt for a random
+    walk (noise: m^2/s) or error_noise[k] * (1 - exp(-2 dt decay)) for a first-order Gauss-Markov
+    process (noise: its stationary variance, m^2). F has this sparse structure, so F P F^T is done
+    as row and column operations in O(n^2) rather than two dense products (compiled: numpy's
+    per-call overhead dominates small matrices).
+    """
+    n = x.shape[0]
+    phi = np.ones(n)
+    extra = np.zeros(n)
+    for k in range(n - STATE_DIM):
+        rate = error_decay[k]
+        if rate > 0.0:
+            phi[STATE_DIM + k] = np.exp(-dt * rate)
+            extra[STATE_DIM + k] = error_noise[k] * (1.0 - np.exp(-2.0 * dt * rate))
+        else:
+            extra[STATE_DIM + k] = error_noise[k] * dt
+    x_new = x * phi
+    x_new[0] += dt * x[1]
+    x_new[2] += dt * x[3]
+    FP = P.copy()
+    for j in range(n):
+        FP[0, j] += dt * P[1, j]
+        FP[2, j] += dt * P[3, j]
+        for i in range(STATE_DIM, n):
+            FP[i, j] *= phi[i]
+    P_new = FP.copy()
+    for i in range(n):
+        P_new[i, 0] += dt * FP[i, 1]
+        P_new[i, 2] += dt * FP[i, 3]
+        for j in range(STATE_DIM, n):
+            P_new[i, j] *= phi[j]
+    P_new[:STATE_DIM, :STATE_DIM] += process_noise(dt, q)
+    for i in range(STATE_DIM, n):
+        P_new[i, i] += extra[i]
+    return x_new, P_new
+
+
+NO_ERROR_STATES = np.zeros(0)  # error_decay and error_noise of a filter with no error states
 
 
 def position(x: np.ndarray) -> np.ndarray:

@@ -7,7 +7,6 @@ from numba import njit
 from scipy.ndimage import minimum_filter
 from scipy.optimize import least_squares
 
-from .motion import STATE_DIM
 
 # soft-L1 scale (m) of the start-up fit: ranges off by more are damped as multipath
 SOFT_L1_SCALE = 0.5
@@ -29,9 +28,10 @@ def predicted_range(x: np.ndarray, anchor: Sequence[float], tag_height: float) -
 
 @njit(cache=True)
 def range_jacobian(x: np.ndarray, anchor: Sequence[float], tag_height: float) -> np.ndarray:
-    """H_i of Eq. 13 as a 4-vector; the height difference enters only through the distance."""
+    """H_i of Eq. 13 as a row over the state (range error states: 0); the height difference
+    enters only through the distance."""
     distance = max(predicted_range(x, anchor, tag_height), 1e-9)
-    H = np.zeros(STATE_DIM)
+    H = np.zeros(x.shape[0])
     H[0] = (x[0] - anchor[0]) / distance
     H[2] = (x[2] - anchor[1]) / distance
     return H

@@ -4,11 +4,13 @@ Two modes share one predict (motion.predict) and one update (ekf.update, scalar:
 - `paper`: every incoming range starts a cycle that uses the n latest ranges with
   R = diag(sigma_i^2 + w_i), w_i = n - i (Eq. 11, 22), plus the newest detection if one arrived.
 - `sequential`: each range and each detection is used once, at its own stamp, as a scalar update
-  with chi-square gating.
+  with chi-square gating; the state carries each anchor's range errors and the white range noise
+  is learned per anchor (module range_errors).
 The node, the simulator checks and `evaluate` all drive this class, so their results agree.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter, deque
 from dataclasses import dataclass
@@ -24,6 +26,7 @@ from .camera import CameraModel
 from .camera_measurement import CameraObservation, observe_box
 from .image_tracks import FrameTracks, TrackBinding
 from ..params import FusionConfig
+from .range_errors import NO_COLUMNS, ErrorStates, NoiseLearner
 from .ranges import multilaterate, predicted_range, range_jacobian
 
 
@@ -93,6 +96,13 @@ class TagTracker:
         guarded = self.cameras and config.integrity_chi2 > 0.0 and config.mode == "sequential"
         self.radio = radio if guarded else None
         self.anchors = {k: np.asarray(v, dtype=float) for k, v in config.anchors.items()}
+        sequential = config.mode == "sequential" and config.range_errors is not None
+        errors = config.range_errors if sequential else None
+        if errors is not None and self.radio is not None:  # the twin learns the biases: a
+            errors = dataclasses.replace(errors, bias="none")  # camera cannot bend them
+        self.errors = ErrorStates(errors, self.anchors)
+        self.noise = NoiseLearner(config.range_errors.noise_window if sequential else 0,
+                                  config.range_errors.min_sigma if sequential else 0.0)
         self.counts: Counter[str] = Counter()
         self.range_window = RangeWindow(config.window_size)
         self.recent_ranges: deque[RangeMeasurement] = deque(maxlen=config.start_ranges)
@@ -122,7 +132,7 @@ class TagTracker:
         if not self.initialised:
             return None
         x, P = motion.predict(self.x, self.P, max(0.0, stamp - self.stamp),
-                              self.config.process_noise_q)
+                              self.config.process_noise_q, self.errors.decay, self.errors.noise)
         return Estimate(max(stamp, self.stamp), x, P, False)
 
     def add_range(self, m: RangeMeasurement) -> Estimate | None:
@@ -263,7 +273,8 @@ class TagTracker:
         if integrity.twin_distance_squared(self.x, twin.x, twin.P) <= self.config.integrity_chi2:
             return estimate
         self.counts["integrity_resets"] += 1
-        self.x, self.P, self.stamp = twin.x, twin.P, twin.stamp
+        self.x, self.P = self.errors.take(twin.x, twin.P, self.radio.errors)
+        self.stamp = twin.stamp
         self.camera_held_until = self.stamp + self.config.integrity_holdoff
         for binding in self.bindings.values():  # the camera led the filter astray
             binding.reset()
@@ -278,8 +289,29 @@ class TagTracker:
             return "out_of_order"
         return None
 
-    def _variance(self, m: RangeMeasurement) -> float:
+    def _given_variance(self, m: RangeMeasurement) -> float:
         return m.variance if m.variance > 0.0 else self.config.range_sigma**2
+
+    def _variance(self, m: RangeMeasurement) -> float:
+        return self.noise.variance(m.anchor_id, self._given_variance(m))
+
+    def bias(self, anchor_id: str) -> tuple[float, float]:
+        """The range bias estimate of an anchor and its sigma, m ((0, 0) without bias states)."""
+        if self.errors.bias == "none" or not self.initialised:
+            return 0.0, 0.0
+        column = self.errors.columns[anchor_id][0]
+        return float(self.x[column]), float(np.sqrt(self.P[column, column]))
+
+    def range_errors(self) -> dict[str, dict[str, float]]:
+        """Per anchor what was learned: `bias_m` and `bias_sigma_m` (with bias states) and
+        `noise_sigma_m` (the white range noise, once learned); empty before the start."""
+        learned: dict[str, dict[str, float]] = {a: {} for a in self.anchors}
+        if self.initialised:
+            for anchor, (bias, sigma) in self.errors.biases(self.x, self.P).items():
+                learned[anchor].update(bias_m=bias, bias_sigma_m=sigma)
+        for anchor, sigma in self.noise.sigmas().items():
+            learned[anchor]["noise_sigma_m"] = sigma
+        return {anchor: values for anchor, values in learned.items() if values}
 
     def _try_start(self, stamp: float) -> Estimate | None:
         """Start-up: fixed position, or least-squares multilateration over the first ranges.
@@ -294,15 +326,16 @@ class TagTracker:
             position = np.asarray(cfg.initial_position)
             position_cov = np.eye(2) * cfg.initial_sigma_position**2
         elif len(first) >= cfg.start_ranges and len({m.anchor_id for m in first}) >= 3:
-            variance = max(self._variance(m) for m in first)
+            variance = max(self._given_variance(m) for m in first)
             position, geometry = multilaterate([self.anchors[m.anchor_id] for m in first],
                                                [m.distance for m in first], cfg.tag_height,
                                                outlier_threshold=3.0 * math.sqrt(variance))
             position_cov = geometry * variance + np.eye(2) * cfg.initial_sigma_position**2
         else:
             return None
-        self.x = np.array([position[0], 0.0, position[1], 0.0])
-        self.P = np.diag([0.0, cfg.initial_sigma_velocity**2] * 2)
+        self.x = np.concatenate([[position[0], 0.0, position[1], 0.0], np.zeros(self.errors.dim)])
+        self.P = np.diag(np.concatenate([[0.0, cfg.initial_sigma_velocity**2] * 2,
+                                         self.errors.prior_variance]))
         self.P[np.ix_([0, 2], [0, 2])] = position_cov
         self.stamp = stamp
         for m in first[-cfg.window_size:]:
@@ -315,7 +348,8 @@ class TagTracker:
         """Predict the state to `stamp` (no-op for a stamp not after the current one)."""
         dt = stamp - self.stamp
         if dt > 0.0:
-            self.x, self.P = motion.predict(self.x, self.P, dt, self.config.process_noise_q)
+            self.x, self.P = motion.predict(self.x, self.P, dt, self.config.process_noise_q,
+                                            self.errors.decay, self.errors.noise)
             self.stamp = stamp
 
     def _sequential_range(self, m: RangeMeasurement) -> Estimate | None:
@@ -329,14 +363,23 @@ class TagTracker:
                 self.range_verdict = "gated"
                 return None
             gate = 0.0
-        self.x, self.P, accepted = _range_step(
-            self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.anchors[m.anchor_id],
-            m.distance, self._variance(m), cfg.tag_height, gate)
+        if len(self.x) != motion.STATE_DIM + self.errors.dim:  # the kernel does not check
+            raise ValueError(f"state of {len(self.x)} elements, the layout has "
+                             f"{motion.STATE_DIM + self.errors.dim}")
+        distance, variance = m.distance, self._variance(m)
+        if self.radio is not None:
+            bias, bias_sigma = self.radio.bias(m.anchor_id)
+            distance, variance = distance - bias, variance + bias_sigma**2
+        self.x, self.P, accepted, innovation, hph = _range_step(
+            self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.errors.decay,
+            self.errors.noise, self.anchors[m.anchor_id], self.errors.columns[m.anchor_id],
+            distance, variance, cfg.tag_height, gate)
         self.stamp = m.stamp
         if not accepted:
             self.counts["rejected_ranges.gated"] += 1
             self.range_verdict = "gated"
             return self._after_rejection()
+        self.noise.learn(m.anchor_id, self._given_variance(m), innovation, hph)
         self.consecutive_rejections = 0
         return self._estimate()
 
@@ -371,7 +414,8 @@ class TagTracker:
             camera = (observation.innovation, observation.H, observation.R)
             self.counts["camera_updates"] += 1
         self.x, self.P = _window_update(self.x, self.P, stamp - self.stamp,
-                                        self.config.process_noise_q, *self.range_window.ring(),
+                                        self.config.process_noise_q, self.errors.decay,
+                                        self.errors.noise, *self.range_window.ring(),
                                         self.config.tag_height, *camera)
         self.stamp = stamp
         return self._estimate(observation)
@@ -387,22 +431,33 @@ NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0))
 
 
 @njit(cache=True)
-def _range_step(x, P, dt, q, anchor, distance, variance, tag_height, gate):  # pragma: no cover
+def _range_step(x, P, dt, q, error_decay, error_noise, anchor, error_columns, distance, variance,
+                tag_height, gate):  # pragma: no cover
     """Sequential mode for one range, compiled as one kernel: predict to its stamp (Eq. 7),
-    linearise the range model there (Eq. 12-13), gated scalar update; (x, P, accepted)."""
-    x, P = motion.predict(x, P, dt, q)
+    linearise the range model there (Eq. 12-13, plus the anchor's error states at
+    `error_columns`), gated scalar update; (x, P, accepted, innovation, h P h^T before it)."""
+    x, P = motion.predict(x, P, dt, q, error_decay, error_noise)
+    h = range_jacobian(x, anchor, tag_height)
     residual = distance - predicted_range(x, anchor, tag_height)
-    return ekf.joseph_scalar(x, P, residual, range_jacobian(x, anchor, tag_height), variance, gate)
+    for column in error_columns:
+        h[column] = 1.0
+        residual -= x[column]
+    hph = 0.0
+    for i in range(x.shape[0]):
+        for j in range(x.shape[0]):
+            hph += h[i] * P[i, j] * h[j]
+    x, P, accepted = ekf.joseph_scalar(x, P, residual, h, variance, gate)
+    return x, P, accepted, residual, hph
 
 
 @njit(cache=True)
-def _window_update(x, P, dt, q, anchors, distances, variances, start, n, tag_height,
-                   camera_innovation, camera_H, camera_R):  # pragma: no cover
+def _window_update(x, P, dt, q, error_decay, error_noise, anchors, distances, variances, start,
+                   n, tag_height, camera_innovation, camera_H, camera_R):  # pragma: no cover
     """Paper mode's cycle as one kernel: predict by dt (Eq. 7), then the batch update of the rows
     of the window's n ranges, oldest first from ring slot `start` (Eq. 12-13), with
     R = diag(sigma_i^2 + w_i), w_i = n - i (Eq. 11, 22), stacked over the camera rows and their
     block of R (Eq. 20-21)."""
-    x, P = motion.predict(x, P, dt, q)
+    x, P = motion.predict(x, P, dt, q, error_decay, error_noise)
     k = camera_innovation.shape[0]
     innovation, H, R = np.empty(n + k), np.zeros((n + k, x.shape[0])), np.zeros((n + k, n + k))
     for i in range(n):
@@ -421,11 +476,12 @@ def compile_kernels() -> None:
     they call it with: a first call otherwise stalls for seconds, e.g. while a live node's first
     measurements queue up."""
     x, P, anchor = np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), np.ones(3)
-    motion.predict(x, P, 0.1, 0.1)
+    none = motion.NO_ERROR_STATES
+    motion.predict(x, P, 0.1, 0.1, none, none)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
-    _range_step(x, P, 0.1, 0.1, anchor, 1.0, 1.0, 1.0, 0.0)
-    _window_update(x, P, 0.1, 0.1, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2, 1.0,
-                   *NO_CAMERA_ROWS)
+    _range_step(x, P, 0.1, 0.1, none, none, anchor, NO_COLUMNS, 1.0, 1.0, 1.0, 0.0)
+    _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
+                   1.0, *NO_CAMERA_ROWS)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
     ekf.update(x, P, *camera_rows)
     ekf.mahalanobis_squared(camera_rows[0], ekf.innovation_covariance(P, *camera_rows[1:]))
