@@ -1,0 +1,131 @@
+"""Range errors learned online (module range_errors): known biases and noise are found, unbiased
+ranges keep their results, and the covariance stays honest."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wsn_fusion_ros.evaluate import evaluate
+from wsn_fusion_ros.filter import ekf, motion
+from wsn_fusion_ros.filter.range_errors import ErrorStates
+from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
+from wsn_fusion_ros.fusion_node import _range_error_values
+from wsn_fusion_ros.params import ParamError, build_config
+
+ROOT = Path(__file__).resolve().parents[1]
+ANCHORS = {"a0": (0.0, 0.0, 2.0), "a1": (8.0, 0.0, 2.0), "a2": (8.0, 8.0, 2.0),
+           "a3": (0.0, 8.0, 2.0), "a4": (4.0, 0.0, 2.5), "a5": (0.0, 4.0, 2.5)}
+TAG_HEIGHT = 1.0
+
+
+def config(**settings):
+    return build_config({**{f"anchors.{k}": list(v) for k, v in ANCHORS.items()},
+                         "camera.enabled": False, "tag_height": TAG_HEIGHT, **settings},
+                        require_camera=False)
+
+
+def walk(seconds: float, biases: dict[str, float], sigma: float, seed: int, rate_hz: float = 60.0):
+    """Ranges of a tag walking a 2.5 m circle at 0.8 m/s, anchors in turn, with a constant bias
+    per anchor and white noise; yields (measurement, true position)."""
+    rng = np.random.default_rng(seed)
+    names = list(ANCHORS)
+    for k in range(int(seconds * rate_hz)):
+        t = k / rate_hz
+        angle = 0.8 / 2.5 * t
+        truth = np.array([4.0 + 2.5 * np.cos(angle), 4.0 + 2.5 * np.sin(angle)])
+        anchor = names[k % len(names)]
+        distance = np.linalg.norm(np.append(truth, TAG_HEIGHT) - ANCHORS[anchor])
+        measured = distance + biases.get(anchor, 0.0) + rng.normal(0.0, sigma)
+        yield RangeMeasurement(t, anchor, float(measured), 0.0), truth
+
+
+def run(tracker: TagTracker, ranges) -> float:
+    """Feed the ranges; mean position NEES (2 dof) over the second half."""
+    nees = []
+    ranges = list(ranges)
+    for i, (m, truth) in enumerate(ranges):
+        estimate = tracker.add_range(m)
+        if estimate is not None and i > len(ranges) // 2:
+            error = estimate.x[[0, 2]] - truth
+            nees.append(error @ np.linalg.solve(estimate.P[np.ix_([0, 2], [0, 2])], error))
+    return float(np.mean(nees))
+
+
+def test_predict_with_error_states_is_the_dense_f_p_ft_plus_q():
+    errors = ErrorStates(config(**{"range_errors.bias_walk": 0.02}).range_errors, ANCHORS)
+    n = motion.STATE_DIM + errors.dim
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(n, n))
+    x, P, dt, q = rng.normal(size=n), a @ a.T + np.eye(n), 0.07, 0.5
+    F, Q = np.eye(n), np.zeros((n, n))
+    F[:4, :4], Q[:4, :4] = motion.transition_matrix(dt), motion.process_noise(dt, q)
+    for k in range(errors.dim):
+        rate, noise = errors.decay[k], errors.noise[k]
+        phi = np.exp(-rate * dt)
+        F[4 + k, 4 + k] = phi
+        Q[4 + k, 4 + k] = noise * (1 - phi**2) if rate > 0 else noise * dt
+    x_new, P_new = motion.predict(x, P, dt, q, errors.decay, errors.noise)
+    assert np.allclose(x_new, F @ x) and np.allclose(P_new, F @ P @ F.T + Q)
+
+
+def test_scalar_joseph_update_is_the_dense_joseph_form():
+    rng = np.random.default_rng(5)
+    n = 13
+    a = rng.normal(size=(n, n))
+    x, P, h, r = rng.normal(size=n), a @ a.T + np.eye(n), rng.normal(size=n), 0.3
+    K = P @ h / (h @ P @ h + r)
+    I_KH = np.eye(n) - np.outer(K, h)
+    x_new, P_new = ekf.update_scalar(x, P, 0.4, h, r)
+    assert np.allclose(x_new, x + 0.4 * K)
+    assert np.allclose(P_new, I_KH @ P @ I_KH.T + r * np.outer(K, K)) and np.array_equal(P_new, P_new.T)
+
+
+def test_a_common_bias_is_learned_and_keeps_the_covariance_honest():
+    biased = {anchor: 0.2 for anchor in ANCHORS}
+    learning = TagTracker(config(), None)
+    nees = run(learning, walk(60.0, biased, 0.05, seed=1))
+    bias, sigma = learning.bias("a0")
+    assert bias == pytest.approx(0.2, abs=0.03) and sigma < 0.03
+    white = TagTracker(config(**{"range_errors.bias": "none", "range_errors.correlated_sigma": 0.0,
+                                 "range_errors.noise_window": 0, "range_sigma": 0.05}), None)
+    assert nees < 3.0 < 10.0 < run(white, walk(60.0, biased, 0.05, seed=1))
+
+
+def test_per_anchor_biases_are_learned_within_5_cm():
+    biases = dict(zip(ANCHORS, (0.05, 0.3, 0.15, 0.25, 0.1, 0.2)))
+    tracker = TagTracker(config(**{"range_errors.bias": "per_anchor",
+                                   "range_errors.bias_sigma": 0.3}), None)
+    run(tracker, walk(120.0, biases, 0.05, seed=2))
+    learned = tracker.range_errors()
+    for anchor, truth in biases.items():
+        assert learned[anchor]["bias_m"] == pytest.approx(truth, abs=0.05), anchor
+
+
+def test_the_white_noise_is_learned_from_a_wrong_guess():
+    tracker = TagTracker(config(**{"range_sigma": 0.6, "range_errors.bias": "none",
+                                   "range_errors.correlated_sigma": 0.0}), None)
+    run(tracker, walk(180.0, {}, 0.25, seed=3))  # 1800 ranges per anchor: 6 windows
+    for anchor, values in tracker.range_errors().items():
+        assert values["noise_sigma_m"] == pytest.approx(0.25, rel=0.2), anchor
+    assert _range_error_values(tracker.range_errors())["range_noise_sigma_m.a0"] == \
+        f"{tracker.range_errors()['a0']['noise_sigma_m']:.3f}"
+
+
+def test_unbiased_ranges_keep_their_results_within_5_percent(tmp_path):
+    bag, params = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"
+    learned = evaluate(bag, params, tmp_path / "learned")
+    off = tmp_path / "off.yaml"
+    off.write_text(params.read_text().replace(
+        "ros__parameters:\n", "ros__parameters:\n    range_errors: {bias: none, "
+        "correlated_sigma: 0.0, noise_window: 0}\n", 1))
+    white = evaluate(bag, off, tmp_path / "white")
+    for which in ("fused", "wsn"):
+        assert learned[which]["rmse_2d"] <= 1.05 * white[which]["rmse_2d"], which
+    assert learned["range_errors"]["tag_1"]["wsn"]["anchor_1"]["bias_m"] == pytest.approx(0, abs=0.1)
+
+
+def test_a_bad_range_error_setting_names_itself():
+    with pytest.raises(ParamError, match=r"^range_errors.bias: must be one of"):
+        config(**{"range_errors.bias": "every"})
+    with pytest.raises(ParamError, match=r"^range_errors.correlated_time: must be > 0"):
+        config(**{"range_errors.correlated_time": 0.0})
