@@ -366,20 +366,20 @@ class TagTracker:
         if len(self.x) != motion.STATE_DIM + self.errors.dim:  # the kernel does not check
             raise ValueError(f"state of {len(self.x)} elements, the layout has "
                              f"{motion.STATE_DIM + self.errors.dim}")
-        distance, variance = m.distance, self._variance(m)
-        if self.radio is not None:
+        distance, bias_variance = m.distance, 0.0
+        if self.radio is not None:  # the range less the twin's bias, and its uncertainty
             bias, bias_sigma = self.radio.bias(m.anchor_id)
-            distance, variance = distance - bias, variance + bias_sigma**2
+            distance, bias_variance = distance - bias, bias_sigma**2
         self.x, self.P, accepted, innovation, hph = _range_step(
             self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.errors.decay,
             self.errors.noise, self.anchors[m.anchor_id], self.errors.columns[m.anchor_id],
-            distance, variance, cfg.tag_height, gate)
+            distance, self._variance(m) + bias_variance, cfg.tag_height, gate)
         self.stamp = m.stamp
         if not accepted:
             self.counts["rejected_ranges.gated"] += 1
             self.range_verdict = "gated"
             return self._after_rejection()
-        self.noise.learn(m.anchor_id, self._given_variance(m), innovation, hph)
+        self.noise.learn(m.anchor_id, self._given_variance(m), innovation, hph + bias_variance)
         self.consecutive_rejections = 0
         return self._estimate()
 
