@@ -113,9 +113,11 @@ def test_anchors_latched_and_diagnostics_published(graph):
 
 
 def test_bad_ranges_are_rejected_with_reasons_and_tracking_continues(graph):
-    executor, fusion, peer = graph("-p", "reorder_window:=0.0", "-p", "start_ranges:=5")
+    executor, fusion, peer = graph("-p", "reorder_window:=0.0", "-p", "start_ranges:=5",
+                                   "-p", "diagnostics_period:=0.2")
     publisher = peer.create_publisher(Range, "tags/tag_1/ranges", qos_profile_sensor_data)
     poses = collect(peer, "fused_pose", PoseWithCovarianceStamped)
+    diagnostics = collect(peer, "diagnostics", DiagnosticArray, 10)
     spin_for(executor, 0.5)
     anchors = fusion.config.anchors
     tag = np.array([1.2, 6.0, 1.0])
@@ -139,6 +141,12 @@ def test_bad_ranges_are_rejected_with_reasons_and_tracking_continues(graph):
     assert fusion.fusion.counts["dropped_late"] == 1
     last = poses[-1].pose.pose.position
     assert abs(last.x - 1.2) < 0.3 and abs(last.y - 6.0) < 0.3
+    spin_for(executor, 0.5)
+    values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+    learned = fusion.fusion.wsn["tag_1"].range_errors()["anchor_1"]  # what the radio learned
+    assert float(values["range_bias_m.anchor_1"]) == pytest.approx(learned["bias_m"], abs=1e-3)
+    assert float(values["range_noise_sigma_m.anchor_1"]) == pytest.approx(
+        learned["noise_sigma_m"], abs=1e-3)
 
 
 def test_runtime_parameter_changes_from_the_domain_are_refused(graph):
