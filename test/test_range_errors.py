@@ -7,12 +7,13 @@ import pytest
 
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.filter import ekf, motion
-from wsn_fusion_ros.filter.range_errors import ErrorStates
-from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
+from wsn_fusion_ros.filter.range_errors import NO_COLUMNS, ErrorStates
+from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker, _range_step
 from wsn_fusion_ros.fusion_node import _range_error_values
 from wsn_fusion_ros.params import ParamError, build_config
 
 ROOT = Path(__file__).resolve().parents[1]
+NONE = motion.NO_ERROR_STATES
 ANCHORS = {"a0": (0.0, 0.0, 2.0), "a1": (8.0, 0.0, 2.0), "a2": (8.0, 8.0, 2.0),
            "a3": (0.0, 8.0, 2.0), "a4": (4.0, 0.0, 2.5), "a5": (0.0, 4.0, 2.5)}
 TAG_HEIGHT = 1.0
@@ -24,9 +25,11 @@ def config(**settings):
                         require_camera=False)
 
 
-def walk(seconds: float, biases: dict[str, float], sigma: float, seed: int, rate_hz: float = 60.0):
+def walk(seconds: float, biases: dict[str, float], sigma: float, seed: int, rate_hz: float = 60.0,
+         excess_fraction: float = 0.0):
     """Ranges of a tag walking a 2.5 m circle at 0.8 m/s, anchors in turn, with a constant bias
-    per anchor and white noise; yields (measurement, true position)."""
+    per anchor, white noise and a fraction of ranges 0.3-1.5 m too long (multipath); yields
+    (measurement, true position)."""
     rng = np.random.default_rng(seed)
     names = list(ANCHORS)
     for k in range(int(seconds * rate_hz)):
@@ -36,6 +39,8 @@ def walk(seconds: float, biases: dict[str, float], sigma: float, seed: int, rate
         anchor = names[k % len(names)]
         distance = np.linalg.norm(np.append(truth, TAG_HEIGHT) - ANCHORS[anchor])
         measured = distance + biases.get(anchor, 0.0) + rng.normal(0.0, sigma)
+        if rng.random() < excess_fraction:
+            measured += rng.uniform(0.3, 1.5)
         yield RangeMeasurement(t, anchor, float(measured), 0.0), truth
 
 
@@ -122,6 +127,37 @@ def test_unbiased_ranges_keep_their_results_within_5_percent(tmp_path):
     for which in ("fused", "wsn"):
         assert learned[which]["rmse_2d"] <= 1.05 * white[which]["rmse_2d"], which
     assert learned["range_errors"]["tag_1"]["wsn"]["anchor_1"]["bias_m"] == pytest.approx(0, abs=0.1)
+
+
+def test_a_range_too_long_for_its_innovation_gets_the_huber_weight():
+    x, P = np.array([2.0, 0.5, 3.0, 0.0]), np.diag([0.04, 0.1, 0.04, 0.1])
+    anchor, variance, k = np.array([0.0, 0.0, 2.0]), 0.09, 1.5
+    for excess in (-0.5, 0.1, 0.5):  # a short one and one within k sigma: the plain update
+        distance = float(np.linalg.norm([2.0, 3.0, -1.0])) + excess
+        plain = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor, NO_COLUMNS, distance, variance,
+                            1.0, 0.0, 0.0)
+        robust = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor, NO_COLUMNS, distance, variance,
+                             1.0, 0.0, k)
+        e = plain[3] / np.sqrt(plain[4] + variance)
+        if e <= k:
+            assert np.array_equal(plain[0], robust[0]) and np.array_equal(plain[1], robust[1])
+            continue
+        expected = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor, NO_COLUMNS, distance,
+                               variance * e / k, 1.0, 0.0, 0.0)
+        assert np.allclose(robust[0], expected[0]) and np.allclose(robust[1], expected[1])
+    gated = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor, NO_COLUMNS, distance + 3.0, variance,
+                        1.0, 10.83, k)
+    assert not gated[2]  # the gate judges the unweighted innovation
+
+
+def test_the_huber_weight_resists_ranges_lengthened_by_multipath():
+    def rmse(k: float) -> float:
+        tracker = TagTracker(config(**{"range_errors.excess_huber_k": k}), None)
+        errors = [tracker.add_range(m) for m, _ in walk(60.0, {}, 0.1, 4, excess_fraction=0.15)]
+        truth = [t for _, t in walk(60.0, {}, 0.1, 4, excess_fraction=0.15)]
+        return float(np.sqrt(np.mean([np.sum((e.x[[0, 2]] - t) ** 2)
+                                      for e, t in zip(errors, truth) if e is not None])))
+    assert rmse(1.5) < 0.8 * rmse(0.0)
 
 
 def test_a_bad_range_error_setting_names_itself():

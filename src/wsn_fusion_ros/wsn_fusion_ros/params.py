@@ -112,6 +112,9 @@ SCHEMA: tuple[ParamSpec, ...] = (
               _non_negative),
     ParamSpec("range_errors.correlated_time", float, 1.0, "time constant of the correlated range "
               "error, s", _positive),
+    ParamSpec("range_errors.excess_huber_k", float, 1.0, "a range longer than predicted by e "
+              "> k innovation sigmas (multipath only lengthens ranges) gets the Huber weight "
+              "k/e (0: off)", _non_negative),
     ParamSpec("range_errors.noise_window", int, 300, "white range noise learned per anchor from "
               "the innovations, averaged over about this many ranges (0: use each Range's "
               "variance or range_sigma as given)", _non_negative),
@@ -215,6 +218,7 @@ class RangeErrorConfig:
     bias_walk: float
     correlated_sigma: float
     correlated_time: float
+    excess_huber_k: float
     noise_window: int
     min_sigma: float
 

@@ -103,6 +103,7 @@ class TagTracker:
         self.errors = ErrorStates(errors, self.anchors)
         self.noise = NoiseLearner(config.range_errors.noise_window if sequential else 0,
                                   config.range_errors.min_sigma if sequential else 0.0)
+        self.huber_k = config.range_errors.excess_huber_k if sequential else 0.0
         self.counts: Counter[str] = Counter()
         self.range_window = RangeWindow(config.window_size)
         self.recent_ranges: deque[RangeMeasurement] = deque(maxlen=config.start_ranges)
@@ -373,7 +374,8 @@ class TagTracker:
         self.x, self.P, accepted, innovation, hph = _range_step(
             self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.errors.decay,
             self.errors.noise, self.anchors[m.anchor_id], self.errors.columns[m.anchor_id],
-            distance, self._variance(m) + bias_variance, cfg.tag_height, gate)
+            distance, self._variance(m) + bias_variance, cfg.tag_height, gate,
+            self.huber_k)
         self.stamp = m.stamp
         if not accepted:
             self.counts["rejected_ranges.gated"] += 1
@@ -432,10 +434,14 @@ NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0))
 
 @njit(cache=True)
 def _range_step(x, P, dt, q, error_decay, error_noise, anchor, error_columns, distance, variance,
-                tag_height, gate):  # pragma: no cover
+                tag_height, gate, huber_k):  # pragma: no cover
     """Sequential mode for one range, compiled as one kernel: predict to its stamp (Eq. 7),
     linearise the range model there (Eq. 12-13, plus the anchor's error states at
-    `error_columns`), gated scalar update; (x, P, accepted, innovation, h P h^T before it)."""
+    `error_columns`), gated scalar update; (x, P, accepted, innovation, h P h^T before it).
+
+    A range longer than predicted by e > `huber_k` innovation sigmas (an excess path: multipath
+    only ever lengthens a range) gets the Huber weight k / e: its variance is scaled by e / k,
+    so it pulls like one at k sigma would (0: off). The gate judges the unweighted innovation."""
     x, P = motion.predict(x, P, dt, q, error_decay, error_noise)
     h = range_jacobian(x, anchor, tag_height)
     residual = distance - predicted_range(x, anchor, tag_height)
@@ -446,7 +452,12 @@ def _range_step(x, P, dt, q, error_decay, error_noise, anchor, error_columns, di
     for i in range(x.shape[0]):
         for j in range(x.shape[0]):
             hph += h[i] * P[i, j] * h[j]
-    x, P, accepted = ekf.joseph_scalar(x, P, residual, h, variance, gate)
+    s = hph + variance
+    if gate > 0.0 and residual * residual > gate * s:
+        return x, P, False, residual, hph
+    if huber_k > 0.0 and residual > huber_k * np.sqrt(s):
+        variance *= residual / (huber_k * np.sqrt(s))
+    x, P, accepted = ekf.joseph_scalar(x, P, residual, h, variance, 0.0)
     return x, P, accepted, residual, hph
 
 
@@ -479,7 +490,7 @@ def compile_kernels() -> None:
     none = motion.NO_ERROR_STATES
     motion.predict(x, P, 0.1, 0.1, none, none)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
-    _range_step(x, P, 0.1, 0.1, none, none, anchor, NO_COLUMNS, 1.0, 1.0, 1.0, 0.0)
+    _range_step(x, P, 0.1, 0.1, none, none, anchor, NO_COLUMNS, 1.0, 1.0, 1.0, 0.0, 0.0)
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
                    1.0, *NO_CAMERA_ROWS)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
