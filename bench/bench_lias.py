@@ -19,7 +19,8 @@ from lias_to_bag import ANCHORS, DATA, _rows, _seconds, convert, tag_truth
 SETTINGS = {
     "default (learned: common bias, correlated errors, noise)": {},
     "per-anchor biases": {"bias": "per_anchor", "bias_sigma": 0.3},
-    "white noise (range_errors off)": {"bias": "none", "correlated_sigma": 0.0, "noise_window": 0},
+    "white noise (range_errors off)": {"bias": "none", "correlated_sigma": 0.0, "noise_window": 0,
+                                       "excess_huber_k": 0.0},
 }
 
 

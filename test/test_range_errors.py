@@ -122,7 +122,7 @@ def test_unbiased_ranges_keep_their_results_within_5_percent(tmp_path):
     off = tmp_path / "off.yaml"
     off.write_text(params.read_text().replace(
         "ros__parameters:\n", "ros__parameters:\n    range_errors: {bias: none, "
-        "correlated_sigma: 0.0, noise_window: 0}\n", 1))
+        "correlated_sigma: 0.0, noise_window: 0, excess_huber_k: 0.0}\n", 1))
     white = evaluate(bag, off, tmp_path / "white")
     for which in ("fused", "wsn"):
         assert learned[which]["rmse_2d"] <= 1.05 * white[which]["rmse_2d"], which
