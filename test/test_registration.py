@@ -12,8 +12,8 @@ import yaml
 
 from wsn_fusion_ros.params import ParamError, build_config, load_params_file
 from wsn_fusion_ros.filter.registration import (ALIGHTED, BOARDED, INSIDE, OUTSIDE, UNKNOWN, Registrar,
-                                         RegistrationConfig, inside_probability, parse_polygon,
-                                         point_in_polygon)
+                                         Registration, RegistrationConfig, inside_probability,
+                                         parse_polygon, point_in_polygon, shared_edges)
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"
@@ -97,8 +97,92 @@ def test_states_unknown_until_started_and_while_predict_only_and_crossing_stamp(
     registrar.lost()  # predict-only
     assert registrar.state == UNKNOWN and registrar.registered == INSIDE
     assert registrar.update(10.0, 0.999) is None and registrar.state == INSIDE  # no new event
-    out = [t for stamp, p in _walk(np.full(10, -1.0)) if (t := registrar.update(20 + stamp, p))]
-    assert [t.event for t in out] == [ALIGHTED]
+    # after a gap (gap_s) no crossing is seen: the other side needs first_evidence, and the
+    # crossing stamp is the first update after the gap
+    out = [t for stamp, p in _walk(np.full(8, -1.0)) if (t := registrar.update(20 + stamp, p))]
+    assert out == []  # 0.7 s: evidence 0.7 * (6 - logit 0.75) < first_evidence
+    out = [t for stamp, p in _walk(np.full(20, -1.0)) if (t := registrar.update(20.8 + stamp, p))]
+    assert [(t.event, t.crossing_stamp) for t in out] == [(ALIGHTED, 20.0)]
+
+
+# a car 2.65 m x 30 m with one door 1.3 m wide at y = 15 in its x = 0 wall
+DOOR = parse_polygon("door", [-0.5, 14.35, 0.0, 14.35, 0.0, 15.65, -0.5, 15.65])
+
+
+def _door_config(**kw):
+    return RegistrationConfig({"car": CAR, "door": DOOR}, ("car",),
+                              door_lines=tuple(shared_edges(CAR, DOOR)), **kw)
+
+
+def _feed(registrar, points, start=0.0, rate=10.0, sigma=0.3):
+    """Updates of a track at (x, y) points, one per 1/rate s from `start`; the transitions."""
+    cov = np.diag([sigma**2, 0.2**2])
+    transitions = []
+    for k, point in enumerate(points):
+        p = inside_probability(point, cov, [CAR])
+        if (t := registrar.update(start + k / rate, p, point)):
+            transitions.append(t)
+    return transitions
+
+
+def test_door_lines_follow_from_the_zones():
+    from wsn_fusion_ros.sim.tram import DOOR_WIDTH, DOORS_Y, registration_params
+    params = registration_params()
+    flat = {**{f"registration.zones.{k}": v for k, v in params["zones"].items()},
+            "registration.interior": params["interior"]}
+    lines = build_config(_flat(**{"doors": params["doors"]}) | flat).registration.door_lines
+    spans = sorted(y for line in lines for y in (min(line[:, 1]), max(line[:, 1])))
+    assert spans == pytest.approx([y + side * DOOR_WIDTH / 2 for y in DOORS_Y for side in (-1, 1)])
+    assert all(np.allclose(l[:, 0], 0.0) for l in lines)  # on the car's platform wall
+    # default doors '*': every zone that is not interior, here the platform along the whole wall
+    wall = build_config(_flat() | flat).registration.door_lines
+    assert len(wall) == 5 and any(sorted(line[:, 1]) == pytest.approx([0.0, 30.0])
+                                  for line in wall)  # the platform's shared edge and the doors
+    assert shared_edges(CAR, parse_polygon("far", [3, 0, 4, 0, 4, 1])) == []
+
+
+def test_a_track_that_leaves_through_a_wall_stays_registered_and_alights_through_the_door():
+    registrar = Registrar(_door_config(), "tag_1", "fused")
+    walk_in = ([(-1.5, 15.0)] * 20 + [(x, 15.0) for x in np.linspace(-1.5, 1.3, 29)]
+               + [(1.3, 15.0)] * 40)
+    assert [t.event for t in _feed(registrar, walk_in)] == [OUTSIDE, BOARDED]
+    # the estimate jumps out through the wall at y = 8 (no door there) and stays out for 5 s
+    wall = [(1.3, 8.0)] * 5 + [(-1.2, 8.0)] * 50
+    assert _feed(registrar, wall, start=8.9) == [] and registrar.registered == INSIDE
+    # back in, then out through the door: alighted, stamped when the track crossed the door line
+    # (x = 0 at the 24th update, 2.3 s after the start)
+    out = [(1.3, 15.0)] * 10 + [(x, 15.0) for x in np.linspace(1.3, -1.5, 29)] + [(-1.5, 15.0)] * 30
+    transitions = _feed(registrar, out, start=14.4)
+    assert [t.event for t in transitions] == [ALIGHTED]
+    assert transitions[0].crossing_stamp == pytest.approx(16.7, abs=0.1)
+    assert transitions[0].stamp - transitions[0].crossing_stamp < 1.5
+
+
+def test_a_brief_confident_excursion_through_the_door_does_not_toggle():
+    """A passenger standing 0.5 m inside a door; the estimate jumps 1.5 m out through the door."""
+    def run(excursion_updates):
+        registrar = Registrar(_door_config(), "tag_1", "fused")
+        stay = [(0.5, 15.0)] * 100
+        points = stay + [(-1.0, 15.0)] * excursion_updates + stay
+        return [t.event for t in _feed(registrar, points)]
+    assert run(3) == [BOARDED]  # 0.3 s out: not enough evidence
+    assert run(30) == [BOARDED, ALIGHTED, BOARDED]  # 3 s out: it is believed
+
+
+def test_fused_estimates_without_ranges_are_no_evidence():
+    """With the WSN-only twin silent (no ranges: camera boxes alone), fused estimates change
+    nothing and the fused state is unknown."""
+    registration = Registration(_door_config(), ["tag_1"])
+    cov = np.diag([0.04, 0.04])
+    for k in range(60):  # both filters: outside
+        for name in ("wsn", "fused"):
+            registration.observe("tag_1", name, k / 10, (-1.5, 15.0), cov)
+    fused = registration.registrars[("tag_1", "fused")]
+    assert fused.state == OUTSIDE
+    for k in range(100):  # the ranges stopped at 5.9 s; from 7 s camera-only updates inside
+        registration.observe("tag_1", "fused", 7.0 + k / 10, (1.3, 15.0), cov)
+    assert fused.state == UNKNOWN and fused.registered == OUTSIDE
+    assert [t.event for t in registration.take()] == [OUTSIDE, OUTSIDE]  # fused and wsn firsts
 
 
 def _flat(zones=None, **registration):
@@ -125,6 +209,15 @@ def _flat(zones=None, **registration):
     ({"car": [0, 0, 1, 0, 1, 1]}, {"interior": ["car"], "enter_probability": 1.2},
      "registration.enter_probability: must be in (0.5, 1)"),
     ({}, {"min_dwel_s": 1.0}, "registration.min_dwel_s: unknown parameter"),
+    ({"car": [0, 0, 1, 0, 1, 1]}, {"interior": ["car"], "doors": ["gate"]},
+     "registration.doors: 'gate' is not a zone (zones: car)"),
+    ({"car": [0, 0, 1, 0, 1, 1]}, {"interior": ["car"], "doors": ["car"]},
+     "registration.doors: 'car' is an interior zone"),
+    ({"car": [0, 0, 1, 0, 1, 1, 0, 1], "gate": [3, 0, 4, 0, 4, 1]},
+     {"interior": ["car"], "doors": ["gate"]},
+     "registration.doors: zone gate shares no edge with the interior (car)"),
+    ({"car": [0, 0, 1, 0, 1, 1]}, {"interior": ["car"], "evidence": 0.0},
+     "registration.evidence: must be > 0"),
 ])
 def test_bad_zone_parameters_are_one_line_errors(zones, extra, message):
     with pytest.raises(ParamError) as error:
@@ -265,8 +358,10 @@ def test_tram_stop_scenario_people_and_params():
         config = build_config({**{f"registration.zones.{k}": v
                                   for k, v in params["registration"]["zones"].items()},
                                "registration.interior": params["registration"]["interior"],
+                               "registration.doors": params["registration"]["doors"],
                                **{f"anchors.{k}": v for k, v in params["anchors"].items()}},
                               require_camera=False).registration
+        assert len(config.door_lines) == 4  # the four doors in the platform wall
         crossings = never = 0
         for person in scenario.people:
             if not person.tag_id:

@@ -143,14 +143,29 @@ SCHEMA: tuple[ParamSpec, ...] = (
     # registration (module registration): zones are registration.zones.<name>: [x1, y1, ...]
     ParamSpec("registration.interior", list, ["interior"], "names of the registration.zones "
               "that make up the vehicle interior (registration is on once a zone is given)"),
-    ParamSpec("registration.enter_probability", float, 0.9, "registered inside once P(inside) "
-              "stays above this for min_dwell_s", lambda v: None if 0.5 < v < 1.0
-              else "must be in (0.5, 1)"),
-    ParamSpec("registration.leave_probability", float, 0.1, "registered outside once P(inside) "
-              "stays below this for min_dwell_s", lambda v: None if 0.0 < v < 0.5
-              else "must be in (0, 0.5)"),
-    ParamSpec("registration.min_dwell_s", float, 0.5, "seconds P(inside) must stay beyond a "
-              "threshold before the state changes", _non_negative),
+    ParamSpec("registration.doors", list, ["*"], "names of the registration.zones whose "
+              "shared edges with the interior are the doors (a registered state changes only "
+              "after the track crossed into that side through one); '*': every zone that is not "
+              "interior"),
+    ParamSpec("registration.door_margin", float, 0.1, "m: a track crossing the interior's "
+              "boundary this close to a door line counts as through the door", _non_negative),
+    ParamSpec("registration.enter_probability", float, 0.75, "inside evidence accumulates while "
+              "P(inside) is above this: d(evidence)/dt = logit(P) - logit(enter_probability)",
+              lambda v: None if 0.5 < v < 1.0 else "must be in (0.5, 1)"),
+    ParamSpec("registration.leave_probability", float, 0.25, "outside evidence accumulates while "
+              "P(inside) is below this: d(evidence)/dt = logit(leave_probability) - logit(P)",
+              lambda v: None if 0.0 < v < 0.5 else "must be in (0, 0.5)"),
+    ParamSpec("registration.evidence", float, 2.0, "log-odds x seconds of evidence (|logit P| "
+              "capped at registration.max_log_odds) that change the registered state after a "
+              "door crossing", _positive),
+    ParamSpec("registration.first_evidence", float, 6.0, "log-odds x seconds of evidence for a "
+              "state with no door crossing to go by: a tag's first, or after a gap", _positive),
+    ParamSpec("registration.max_log_odds", float, 6.0, "cap on |logit P(inside)| per second of "
+              "evidence (one confident estimate cannot decide alone)", _positive),
+    ParamSpec("registration.min_dwell_s", float, 0.5, "seconds the evidence run must last "
+              "before the state changes", _non_negative),
+    ParamSpec("registration.gap_s", float, 1.0, "s: an update this long after the tag's previous "
+              "one starts its path afresh (no door crossing is seen across the gap)", _positive),
 )
 NODE_SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "

@@ -1,17 +1,28 @@
 """Passenger registration: is a tag inside the vehicle? (pure core, no rclpy)
 
 Zones are polygons in the world frame (`registration.zones.<name>: [x1, y1, x2, y2, ...]`, m);
-`registration.interior` names the ones that make up the vehicle interior (the doors' lines are
-where a path leaves an interior polygon). Per tag and filter (fused, and the WSN-only twin) the
-probability of being inside is the mass of the position's Gaussian over the interior polygons,
-in closed form: the Gaussian is whitened, and the transformed polygon's mass is the sum of the
-signed masses of the triangles (origin, v_i, v_i+1), each exact through Owen's T function. A
-`Registrar` turns the probabilities into a state with hysteresis: `unknown` until the track has
-started (and while it is predict-only), `inside` once P stays above `enter_probability` for
-`min_dwell_s`, `outside` once it stays below `leave_probability` for `min_dwell_s`. Each change
-is a `Transition`: `boarded` (into inside), `alighted` (inside to outside) or `outside` (the first
-determination of a tag that was never inside: a state, not an event), stamped with the crossing
-(the time P last crossed 0.5 before the dwell run, interpolated between updates).
+`registration.interior` names the ones that make up the vehicle interior, `registration.doors`
+the zones whose edges shared with the interior are the doors (default: every other zone). Per tag
+and filter (fused, and the WSN-only twin) the probability of being inside is the mass of the
+position's Gaussian over the interior polygons, in closed form: the Gaussian is whitened, and the
+transformed polygon's mass is the sum of the signed masses of the triangles (origin, v_i,
+v_i+1), each exact through Owen's T function.
+
+A `Registrar` turns the probabilities into a registered state. A person moves between inside and
+outside only through a door, so the state may change only to the side the track (its mean) last
+crossed into through a door line (within `door_margin`); a track that leaves through a wall is
+noise. The decision is sequential: evidence for a side accumulates over time (a CUSUM of the log
+odds), d(evidence)/dt = logit(P) - logit(enter_probability) for inside and logit(leave_probability)
+- logit(P) for outside, floored at 0, |logit P| capped at `max_log_odds`; the state changes once
+the evidence reaches `evidence` (log-odds x s) and its run has lasted `min_dwell_s`. A confident
+crossing decides fast, a track hovering at the wall never accumulates. The first determination,
+and any after a gap of `gap_s` without updates, has no door crossing to go by: it needs
+`first_evidence`. A fused estimate while the tag's WSN-only twin has had no update for `gap_s`
+(no ranges: predict-only, or camera boxes alone) is no evidence: the state is unknown then. States: `unknown` until the track has started (and while it is predict-only),
+`inside`, `outside`. Each change is a `Transition`: `boarded` (into inside), `alighted` (inside to
+outside) or `outside` (the first determination of a tag that was never inside: a state, not an
+event), stamped with the crossing (the time the track crossed the door line, interpolated between
+updates; for a first determination, the first update).
 """
 from __future__ import annotations
 
@@ -31,13 +42,20 @@ CERTAIN_RADIUS = 8.5  # whitened distance beyond which the mass is 0 or 1 (error
 
 @dataclass(frozen=True)
 class RegistrationConfig:
-    """Validated registration settings: zones {name: (n, 2) counter-clockwise vertices}."""
+    """Validated registration settings: zones {name: (n, 2) counter-clockwise vertices}, the
+    door lines ((2, 2) segments on the interior's boundary; none: every crossing counts)."""
 
     zones: dict[str, np.ndarray]
     interior: tuple[str, ...]
-    enter_probability: float = 0.9
-    leave_probability: float = 0.1
+    enter_probability: float = 0.75
+    leave_probability: float = 0.25
     min_dwell_s: float = 0.5
+    evidence: float = 2.0
+    first_evidence: float = 6.0
+    max_log_odds: float = 6.0
+    gap_s: float = 1.0
+    door_margin: float = 0.1
+    door_lines: tuple[np.ndarray, ...] = ()
 
     @property
     def interior_polygons(self) -> list[np.ndarray]:
@@ -72,7 +90,49 @@ def registration_config(flat: Mapping[str, Any], values: Mapping[str, Any]
     if not leave < enter:
         raise ParamError(f"registration.leave_probability: must be below enter_probability "
                          f"(got {leave} >= {enter})")
-    return RegistrationConfig(zones, interior, enter, leave, values["registration.min_dwell_s"])
+    return RegistrationConfig(zones, interior, enter, leave, values["registration.min_dwell_s"],
+                              values["registration.evidence"], values["registration.first_evidence"],
+                              values["registration.max_log_odds"],
+                              values["registration.gap_s"], values["registration.door_margin"],
+                              _door_lines(zones, interior, values["registration.doors"]))
+
+
+def _door_lines(zones: dict[str, np.ndarray], interior: tuple[str, ...], doors: Sequence[Any]
+                ) -> tuple[np.ndarray, ...]:
+    """The segments of interior edges that door zones share (collinear overlap)."""
+    named = list(doors) != ["*"]
+    for name in doors if named else ():
+        if not isinstance(name, str) or name not in zones:
+            raise ParamError(f"registration.doors: '{name}' is not a zone (zones: "
+                             f"{', '.join(sorted(zones))})")
+        if name in interior:
+            raise ParamError(f"registration.doors: '{name}' is an interior zone")
+    lines = []
+    for name in (doors if named else [z for z in zones if z not in interior]):
+        found = [line for inner in interior for line in shared_edges(zones[inner], zones[name])]
+        if named and not found:
+            raise ParamError(f"registration.doors: zone {name} shares no edge with the interior "
+                             f"({', '.join(interior)})")
+        lines += found
+    return tuple(lines)
+
+
+def shared_edges(a: np.ndarray, b: np.ndarray, tolerance: float = 1e-6) -> list[np.ndarray]:
+    """The segments (2, 2) where an edge of polygon a and an edge of polygon b overlap."""
+    result = []
+    for i in range(len(a)):
+        p, q = a[i], a[(i + 1) % len(a)]
+        d = q - p
+        length = float(np.hypot(*d))
+        for j in range(len(b)):
+            r, s = b[j], b[(j + 1) % len(b)]
+            if abs(_cross(d, r - p)) > tolerance * length or abs(_cross(d, s - p)) > tolerance * length:
+                continue  # not on the same line
+            tr, ts = float(np.dot(r - p, d)) / length**2, float(np.dot(s - p, d)) / length**2
+            lo, hi = max(0.0, min(tr, ts)), min(1.0, max(tr, ts))
+            if (hi - lo) * length > tolerance:
+                result.append(np.array([p + lo * d, p + hi * d]))
+    return result
 
 
 def parse_polygon(name: str, value: Any) -> np.ndarray:
@@ -223,9 +283,33 @@ class Transition(NamedTuple):
     stamp: float  # s: the update that confirmed it (the event's time)
 
 
+def _segment_crossings(a: np.ndarray, b: np.ndarray, polygons: Sequence[np.ndarray]
+                       ) -> list[tuple[float, np.ndarray]]:
+    """[(fraction along a->b, point)] where segment ab crosses the polygons' edges."""
+    hits = []
+    d = b - a
+    for vertices in polygons:
+        for p, q in zip(vertices, np.roll(vertices, -1, axis=0)):
+            e = q - p
+            denominator = _cross(d, e)
+            if denominator == 0.0:
+                continue
+            t, u = _cross(p - a, e) / denominator, _cross(p - a, d) / denominator
+            if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
+                hits.append((t, a + t * d))
+    return sorted(hits, key=lambda hit: hit[0])
+
+
+def _distance_to_segment(point: np.ndarray, segment: np.ndarray) -> float:
+    p, q = segment
+    d = q - p
+    t = float(np.clip(np.dot(point - p, d) / float(np.dot(d, d)), 0.0, 1.0))
+    return float(np.hypot(*(p + t * d - point)))
+
+
 @dataclass
 class Registrar:
-    """Hysteresis of one tag's inside probability (one filter)."""
+    """Door-gated sequential decision on one tag's inside probability (one filter)."""
 
     config: RegistrationConfig
     tag_id: str
@@ -234,11 +318,11 @@ class Registrar:
     tracking: bool = False  # updates arrive (the track has started, not predict-only)
     probability: float | None = None
     since: float | None = None  # crossing stamp of the registered state
-    _run: str | None = None
-    _run_start: float = 0.0
-    _previous: tuple[float, float] | None = None
-    _up: float | None = None
-    _down: float | None = None
+    _last: tuple[float, Any, float] | None = None  # stamp, position (or None), probability
+    _door_side: str | None = None  # the side the track last crossed into through a door
+    _door_crossing: dict = field(default_factory=dict)  # side -> stamp of that door crossing
+    _evidence: dict = field(default_factory=lambda: {INSIDE: 0.0, OUTSIDE: 0.0})
+    _run_start: dict = field(default_factory=dict)  # side -> stamp its evidence run began
     _first: float | None = None
 
     @property
@@ -249,40 +333,103 @@ class Registrar:
     def reset(self) -> None:
         """Forget everything (time went back)."""
         self.registered = self.probability = self.since = None
-        self.lost()
+        self.tracking = False
+        self._forget_path()
 
     def lost(self) -> None:
-        """No updates (predict-only output): unknown, and a dwell run must start again."""
+        """No updates (predict-only output): unknown until they come back. What the path was
+        is forgotten by the stamps (`gap_s`), so that live and offline runs decide alike."""
         self.tracking = False
-        self._run = self._previous = self._up = self._down = self._first = None
 
-    def update(self, stamp: float, probability: float) -> Transition | None:
-        """One filter update's P(inside); returns the transition it confirms, if any."""
+    def _forget_path(self) -> None:
+        self._last = self._door_side = self._first = None
+        self._door_crossing, self._run_start = {}, {}
+        self._evidence = {INSIDE: 0.0, OUTSIDE: 0.0}
+
+    def update(self, stamp: float, probability: float, position: Sequence[float] | None = None
+               ) -> Transition | None:
+        """One filter update's P(inside) and, for the door test, its position mean (without it
+        any crossing of P = 0.5 counts as through a door); returns the transition it confirms."""
+        cfg = self.config
         self.tracking, self.probability = True, probability
+        point = None if position is None else np.asarray(position, dtype=float)[:2]
+        if self._last is not None and stamp - self._last[0] > cfg.gap_s:
+            self._forget_path()
         if self._first is None:
             self._first = stamp
-        if self._previous is not None:
-            t0, p0 = self._previous
-            if (p0 <= 0.5 < probability) or (p0 >= 0.5 > probability):
-                crossing = t0 + (0.5 - p0) / (probability - p0) * (stamp - t0)
-                if probability > 0.5:
-                    self._up = crossing
-                else:
-                    self._down = crossing
-        self._previous = (stamp, probability)
-        side = (INSIDE if probability > self.config.enter_probability else
-                OUTSIDE if probability < self.config.leave_probability else None)
-        if side != self._run:
-            self._run, self._run_start = side, stamp
-        if side is None or side == self.registered or stamp - self._run_start < self.config.min_dwell_s:
+        dt = 0.0
+        if self._last is not None:
+            dt = max(stamp - self._last[0], 0.0)
+            self._door_test(stamp, point, probability)
+        self._last = (stamp, point, probability)
+        cap = cfg.max_log_odds
+        p = min(max(probability, 1e-300), 1.0)
+        log_odds = cap if p >= 1.0 else max(-cap, min(cap, math.log(p) - math.log1p(-p)))
+        rates = {INSIDE: log_odds - _logit(cfg.enter_probability),
+                 OUTSIDE: _logit(cfg.leave_probability) - log_odds}
+        target = None
+        for side, rate in rates.items():
+            if not self._may_go(side):
+                continue
+            before = self._evidence[side]
+            after = max(0.0, before + rate * dt)
+            if after > 0.0 and before == 0.0:
+                self._run_start[side] = stamp - dt
+            self._evidence[side] = after
+            needed = (cfg.evidence if self._door_side == side and self.registered
+                      else cfg.first_evidence)
+            if (side != self.registered and after >= needed
+                    and stamp - self._run_start.get(side, stamp) >= cfg.min_dwell_s):
+                target = side
+        if target is None:
             return None
-        crossing = self._up if side == INSIDE else self._down
-        crossing = self._first if crossing is None else crossing
         previous = self.registered or UNKNOWN
-        self.registered, self.since = side, crossing
-        event = BOARDED if side == INSIDE else ALIGHTED if previous == INSIDE else OUTSIDE
-        return Transition(self.tag_id, self.filter, event, previous, side, crossing, probability,
-                          stamp)
+        crossing = self._door_crossing.get(target) if self.registered else None
+        crossing = self._first if crossing is None else crossing
+        self.registered, self.since = target, crossing
+        if self._door_side is None:
+            self._door_side = target
+        self._evidence = {INSIDE: 0.0, OUTSIDE: 0.0}
+        event = BOARDED if target == INSIDE else ALIGHTED if previous == INSIDE else OUTSIDE
+        return Transition(self.tag_id, self.filter, event, previous, target, crossing,
+                          probability, stamp)
+
+    def _may_go(self, side: str) -> bool:
+        """Whether evidence for a side counts: the first determination, after a gap, or when the
+        track last crossed into that side through a door."""
+        return self.registered is None or self._door_side in (None, side)
+
+    def _door_test(self, stamp: float, point: np.ndarray | None, probability: float) -> None:
+        """Record a crossing of the interior's boundary through a door since the last update."""
+        t0, p0, prob0 = self._last
+        if point is None or p0 is None:
+            if (prob0 <= 0.5 < probability) or (prob0 >= 0.5 > probability):
+                f = (0.5 - prob0) / (probability - prob0)
+                self._crossed(INSIDE if probability > 0.5 else OUTSIDE, t0 + f * (stamp - t0))
+            return
+        polygons = self.config.interior_polygons
+        inside0 = any(point_in_polygon(p0, v) for v in polygons)
+        inside1 = any(point_in_polygon(point, v) for v in polygons)
+        if inside0 == inside1:
+            return
+        hits = _segment_crossings(p0, point, polygons)
+        lines = self.config.door_lines
+        for f, hit in reversed(hits):  # the last crossing on the way
+            if not lines or min(_distance_to_segment(hit, line) for line in lines) <= (
+                    self.config.door_margin + 1e-9):
+                self._crossed(INSIDE if inside1 else OUTSIDE, t0 + f * (stamp - t0))
+                return
+
+    def _crossed(self, side: str, stamp: float) -> None:
+        if side != self._door_side:
+            self._evidence[side] = 0.0
+            self._run_start.pop(side, None)
+        self._door_side = side
+        self._door_crossing[side] = stamp
+
+
+def _logit(p: float) -> float:
+    return math.log(p) - math.log1p(-p)
 
 
 @dataclass
@@ -297,12 +444,21 @@ class Registration:
         self.registrars = {(tag, name): Registrar(self.config, tag, name)
                            for tag in self.tag_ids for name in ("fused", "wsn")}
         self._polygons = self.config.interior_polygons
+        self._ranged: dict[str, float] = {}  # tag -> stamp of its WSN-only twin's last update
 
     def observe(self, tag_id: str, filter_name: str, stamp: float, mean: Sequence[float],
                 cov: np.ndarray) -> Transition | None:
-        """One estimate (position mean, m, and 2x2 covariance, m^2) of a tag's filter."""
+        """One estimate (position mean, m, and 2x2 covariance, m^2) of a tag's filter. The
+        WSN-only twin updates on ranges only: a fused estimate with the twin silent for gap_s
+        (camera boxes alone) does not count, and the fused state is unknown meanwhile."""
+        registrar = self.registrars[(tag_id, filter_name)]
+        if filter_name == "wsn":
+            self._ranged[tag_id] = stamp
+        elif stamp - self._ranged.get(tag_id, -math.inf) > self.config.gap_s:
+            registrar.lost()
+            return None
         p = inside_probability(mean, cov, self._polygons)
-        transition = self.registrars[(tag_id, filter_name)].update(stamp, p)
+        transition = registrar.update(stamp, p, mean)
         if transition is not None:
             self.transitions.append(transition)
         return transition
@@ -314,6 +470,7 @@ class Registration:
 
     def reset(self) -> None:
         """Time went back: every registrar starts again."""
+        self._ranged.clear()
         for registrar in self.registrars.values():
             registrar.reset()
 

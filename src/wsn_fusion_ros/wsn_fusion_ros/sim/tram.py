@@ -36,9 +36,14 @@ AISLE_X = CAR_WIDTH / 2
 SEAT_X = (0.6, CAR_WIDTH - 0.6)
 TRAM_ANCHORS = {f"anchor_{k + 1}": (0.05 if k % 2 == 0 else CAR_WIDTH - 0.05, 1.0 + 4.0 * k, 2.3)
                 for k in range(8)}
+DOOR_STEP = 0.5  # m: depth of a door zone, the platform strip in front of the opening
 ZONES = {"car": [0.0, 0.0, CAR_WIDTH, 0.0, CAR_WIDTH, CAR_LENGTH, 0.0, CAR_LENGTH],
-         "platform": [-PLATFORM_WIDTH, 0.0, 0.0, 0.0, 0.0, CAR_LENGTH, -PLATFORM_WIDTH, CAR_LENGTH]}
+         "platform": [-PLATFORM_WIDTH, 0.0, 0.0, 0.0, 0.0, CAR_LENGTH, -PLATFORM_WIDTH, CAR_LENGTH],
+         **{f"door_{k + 1}": [-DOOR_STEP, y - DOOR_WIDTH / 2, 0.0, y - DOOR_WIDTH / 2,
+                              0.0, y + DOOR_WIDTH / 2, -DOOR_STEP, y + DOOR_WIDTH / 2]
+            for k, y in enumerate(DOORS_Y)}}
 INTERIOR = ("car",)
+DOORS = tuple(f"door_{k + 1}" for k in range(len(DOORS_Y)))  # their edges on the car wall
 INTRINSICS = (320.0, 320.0, 320.0, 240.0)  # a wide-angle 640 x 480 camera (90 deg across)
 
 
@@ -157,9 +162,10 @@ def tram_stop(seed: int = 1) -> Scenario:
 
 
 def registration_params() -> dict:
-    """The registration.* params of the scene: its zones and which one is the interior."""
+    """The registration.* params of the scene: its zones, which one is the interior and which
+    are the doors."""
     return {"zones": {name: [float(v) for v in polygon] for name, polygon in ZONES.items()},
-            "interior": list(INTERIOR)}
+            "interior": list(INTERIOR), "doors": list(DOORS)}
 
 
 def _door(rng: np.random.Generator, y: float | None = None) -> float:
