@@ -100,7 +100,7 @@ def test_states_unknown_until_started_and_while_predict_only_and_crossing_stamp(
     # after a gap (gap_s) no crossing is seen: the other side needs first_evidence, and the
     # crossing stamp is the first update after the gap
     out = [t for stamp, p in _walk(np.full(8, -1.0)) if (t := registrar.update(20 + stamp, p))]
-    assert out == []  # 0.7 s: evidence 0.7 * (6 - logit 0.75) < first_evidence
+    assert out == []  # 0.7 s: evidence 0.7 * (4 - logit 0.73) < first_evidence
     out = [t for stamp, p in _walk(np.full(20, -1.0)) if (t := registrar.update(20.8 + stamp, p))]
     assert [(t.event, t.crossing_stamp) for t in out] == [(ALIGHTED, 20.0)]
 

@@ -149,18 +149,18 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "interior"),
     ParamSpec("registration.door_margin", float, 0.1, "m: a track crossing the interior's "
               "boundary this close to a door line counts as through the door", _non_negative),
-    ParamSpec("registration.enter_probability", float, 0.75, "inside evidence accumulates while "
+    ParamSpec("registration.enter_probability", float, 0.73, "inside evidence accumulates while "
               "P(inside) is above this: d(evidence)/dt = logit(P) - logit(enter_probability)",
               lambda v: None if 0.5 < v < 1.0 else "must be in (0.5, 1)"),
-    ParamSpec("registration.leave_probability", float, 0.25, "outside evidence accumulates while "
+    ParamSpec("registration.leave_probability", float, 0.27, "outside evidence accumulates while "
               "P(inside) is below this: d(evidence)/dt = logit(leave_probability) - logit(P)",
               lambda v: None if 0.0 < v < 0.5 else "must be in (0, 0.5)"),
-    ParamSpec("registration.evidence", float, 2.0, "log-odds x seconds of evidence (|logit P| "
+    ParamSpec("registration.evidence", float, 2.2, "log-odds x seconds of evidence (|logit P| "
               "capped at registration.max_log_odds) that change the registered state after a "
               "door crossing", _positive),
-    ParamSpec("registration.first_evidence", float, 6.0, "log-odds x seconds of evidence for a "
+    ParamSpec("registration.first_evidence", float, 4.0, "log-odds x seconds of evidence for a "
               "state with no door crossing to go by: a tag's first, or after a gap", _positive),
-    ParamSpec("registration.max_log_odds", float, 6.0, "cap on |logit P(inside)| per second of "
+    ParamSpec("registration.max_log_odds", float, 4.0, "cap on |logit P(inside)| per second of "
               "evidence (one confident estimate cannot decide alone)", _positive),
     ParamSpec("registration.min_dwell_s", float, 0.5, "seconds the evidence run must last "
               "before the state changes", _non_negative),

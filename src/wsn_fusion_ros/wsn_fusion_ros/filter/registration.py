@@ -47,12 +47,12 @@ class RegistrationConfig:
 
     zones: dict[str, np.ndarray]
     interior: tuple[str, ...]
-    enter_probability: float = 0.75
-    leave_probability: float = 0.25
+    enter_probability: float = 0.73
+    leave_probability: float = 0.27
     min_dwell_s: float = 0.5
-    evidence: float = 2.0
-    first_evidence: float = 6.0
-    max_log_odds: float = 6.0
+    evidence: float = 2.2
+    first_evidence: float = 4.0
+    max_log_odds: float = 4.0
     gap_s: float = 1.0
     door_margin: float = 0.1
     door_lines: tuple[np.ndarray, ...] = ()
