@@ -169,6 +169,18 @@ def test_a_brief_confident_excursion_through_the_door_does_not_toggle():
     assert run(30) == [BOARDED, ALIGHTED, BOARDED]  # 3 s out: it is believed
 
 
+def test_a_track_standing_at_the_door_needs_more_evidence_than_one_that_walks_through():
+    """The same 1.2 s excursion 1.5 m out through the door: from a passenger standing 0.5 m inside
+    it (approach_m) is not enough, from one who walked up from the aisle it is an alighting."""
+    def events(start_x):
+        registrar = Registrar(_door_config(), "tag_1", "fused")
+        approach = [(x, 15.0) for x in np.linspace(start_x, 0.5, 30)]  # 3 s (or standing)
+        points = [(start_x, 15.0)] * 60 + approach + [(-1.5, 15.0)] * 12 + [(0.5, 15.0)] * 30
+        return [t.event for t in _feed(registrar, points)]
+    assert events(0.5) == [BOARDED]  # standing at the door: needs first_evidence
+    assert events(2.3) == [BOARDED, ALIGHTED, BOARDED]  # walked 1.8 m to the door: evidence
+
+
 def test_fused_estimates_without_ranges_are_no_evidence():
     """With the WSN-only twin silent (no ranges: camera boxes alone), fused estimates change
     nothing and the fused state is unknown."""

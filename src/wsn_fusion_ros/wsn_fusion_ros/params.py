@@ -155,7 +155,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("registration.leave_probability", float, 0.27, "outside evidence accumulates while "
               "P(inside) is below this: d(evidence)/dt = logit(leave_probability) - logit(P)",
               lambda v: None if 0.0 < v < 0.5 else "must be in (0, 0.5)"),
-    ParamSpec("registration.evidence", float, 2.2, "log-odds x seconds of evidence (|logit P| "
+    ParamSpec("registration.evidence", float, 2.0, "log-odds x seconds of evidence (|logit P| "
               "capped at registration.max_log_odds) that change the registered state after a "
               "door crossing", _positive),
     ParamSpec("registration.first_evidence", float, 4.0, "log-odds x seconds of evidence for a "
@@ -164,6 +164,9 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "evidence (one confident estimate cannot decide alone)", _positive),
     ParamSpec("registration.min_dwell_s", float, 0.5, "seconds the evidence run must last "
               "before the state changes", _non_negative),
+    ParamSpec("registration.approach_m", float, 1.0, "m: a door crossing by a track whose mean "
+              "2-4 s before was closer than this to the crossing point (someone standing at "
+              "the door) needs first_evidence, not evidence", _non_negative),
     ParamSpec("registration.gap_s", float, 1.0, "s: an update this long after the tag's previous "
               "one starts its path afresh (no door crossing is seen across the gap)", _positive),
 )

@@ -15,7 +15,9 @@ noise. The decision is sequential: evidence for a side accumulates over time (a 
 odds), d(evidence)/dt = logit(P) - logit(enter_probability) for inside and logit(leave_probability)
 - logit(P) for outside, floored at 0, |logit P| capped at `max_log_odds`; the state changes once
 the evidence reaches `evidence` (log-odds x s) and its run has lasted `min_dwell_s`. A confident
-crossing decides fast, a track hovering at the wall never accumulates. The first determination,
+crossing decides fast, a track hovering at the wall never accumulates. A crossing by a track that
+was already at the door (its mean 2-4 s before within `approach_m` of the crossing point: someone
+standing there, whose estimate wanders through the opening) needs `first_evidence`. The first determination,
 and any after a gap of `gap_s` without updates, has no door crossing to go by: it needs
 `first_evidence`. A fused estimate while the tag's WSN-only twin has had no update for `gap_s`
 (no ranges: predict-only, or camera boxes alone) is no evidence: the state is unknown then. States: `unknown` until the track has started (and while it is predict-only),
@@ -27,6 +29,7 @@ updates; for a first determination, the first update).
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Mapping, NamedTuple, Sequence
 
@@ -38,6 +41,7 @@ from ..params import ZONE_PREFIX, ParamError
 UNKNOWN, INSIDE, OUTSIDE = "unknown", "inside", "outside"
 BOARDED, ALIGHTED = "boarded", "alighted"
 CERTAIN_RADIUS = 8.5  # whitened distance beyond which the mass is 0 or 1 (error < 1e-15)
+APPROACH_S = (2.0, 4.0)  # s before a door crossing: where the track was then (its mean)
 
 
 @dataclass(frozen=True)
@@ -50,12 +54,13 @@ class RegistrationConfig:
     enter_probability: float = 0.73
     leave_probability: float = 0.27
     min_dwell_s: float = 0.5
-    evidence: float = 2.2
+    evidence: float = 2.0
     first_evidence: float = 4.0
     max_log_odds: float = 4.0
     gap_s: float = 1.0
     door_margin: float = 0.1
     door_lines: tuple[np.ndarray, ...] = ()
+    approach_m: float = 1.0
 
     @property
     def interior_polygons(self) -> list[np.ndarray]:
@@ -94,7 +99,8 @@ def registration_config(flat: Mapping[str, Any], values: Mapping[str, Any]
                               values["registration.evidence"], values["registration.first_evidence"],
                               values["registration.max_log_odds"],
                               values["registration.gap_s"], values["registration.door_margin"],
-                              _door_lines(zones, interior, values["registration.doors"]))
+                              _door_lines(zones, interior, values["registration.doors"]),
+                              values["registration.approach_m"])
 
 
 def _door_lines(zones: dict[str, np.ndarray], interior: tuple[str, ...], doors: Sequence[Any]
@@ -324,6 +330,8 @@ class Registrar:
     _evidence: dict = field(default_factory=lambda: {INSIDE: 0.0, OUTSIDE: 0.0})
     _run_start: dict = field(default_factory=dict)  # side -> stamp its evidence run began
     _first: float | None = None
+    _approached: dict = field(default_factory=dict)  # side -> the track came from afar
+    _path: deque = field(default_factory=deque)  # (stamp, position) of the last APPROACH_S[1] s
 
     @property
     def state(self) -> str:
@@ -343,8 +351,9 @@ class Registrar:
 
     def _forget_path(self) -> None:
         self._last = self._door_side = self._first = None
-        self._door_crossing, self._run_start = {}, {}
+        self._door_crossing, self._run_start, self._approached = {}, {}, {}
         self._evidence = {INSIDE: 0.0, OUTSIDE: 0.0}
+        self._path = deque()
 
     def update(self, stamp: float, probability: float, position: Sequence[float] | None = None
                ) -> Transition | None:
@@ -362,6 +371,10 @@ class Registrar:
             dt = max(stamp - self._last[0], 0.0)
             self._door_test(stamp, point, probability)
         self._last = (stamp, point, probability)
+        if point is not None:
+            self._path.append((stamp, point))
+            while self._path[0][0] < stamp - APPROACH_S[1]:
+                self._path.popleft()
         cap = cfg.max_log_odds
         p = min(max(probability, 1e-300), 1.0)
         log_odds = cap if p >= 1.0 else max(-cap, min(cap, math.log(p) - math.log1p(-p)))
@@ -377,7 +390,7 @@ class Registrar:
                 self._run_start[side] = stamp - dt
             self._evidence[side] = after
             needed = (cfg.evidence if self._door_side == side and self.registered
-                      else cfg.first_evidence)
+                      and self._approached.get(side, True) else cfg.first_evidence)
             if (side != self.registered and after >= needed
                     and stamp - self._run_start.get(side, stamp) >= cfg.min_dwell_s):
                 target = side
@@ -417,13 +430,17 @@ class Registrar:
         for f, hit in reversed(hits):  # the last crossing on the way
             if not lines or min(_distance_to_segment(hit, line) for line in lines) <= (
                     self.config.door_margin + 1e-9):
-                self._crossed(INSIDE if inside1 else OUTSIDE, t0 + f * (stamp - t0))
+                self._crossed(INSIDE if inside1 else OUTSIDE, t0 + f * (stamp - t0), hit)
                 return
 
-    def _crossed(self, side: str, stamp: float) -> None:
+    def _crossed(self, side: str, stamp: float, point: np.ndarray | None = None) -> None:
         if side != self._door_side:
             self._evidence[side] = 0.0
             self._run_start.pop(side, None)
+            # where was the track APPROACH_S before? (mean position; none known: from afar)
+            before = [p for t, p in self._path if stamp - APPROACH_S[1] <= t <= stamp - APPROACH_S[0]]
+            self._approached[side] = (point is None or not before or float(
+                np.hypot(*(np.mean(before, axis=0) - point))) >= self.config.approach_m)
         self._door_side = side
         self._door_crossing[side] = stamp
 
