@@ -17,14 +17,15 @@ odds), d(evidence)/dt = logit(P) - logit(enter_probability) for inside and logit
 the evidence reaches `evidence` (log-odds x s) and its run has lasted `min_dwell_s`. A confident
 crossing decides fast, a track hovering at the wall never accumulates. A crossing by a track that
 was already at the door (its mean 2-4 s before within `approach_m` of the crossing point: someone
-standing there, whose estimate wanders through the opening) needs `first_evidence`. The first determination,
-and any after a gap of `gap_s` without updates, has no door crossing to go by: it needs
-`first_evidence`. A fused estimate while the tag's WSN-only twin has had no update for `gap_s`
-(no ranges: predict-only, or camera boxes alone) is no evidence: the state is unknown then. States: `unknown` until the track has started (and while it is predict-only),
-`inside`, `outside`. Each change is a `Transition`: `boarded` (into inside), `alighted` (inside to
-outside) or `outside` (the first determination of a tag that was never inside: a state, not an
-event), stamped with the crossing (the time the track crossed the door line, interpolated between
-updates; for a first determination, the first update).
+standing there, whose estimate wanders through the opening) needs `first_evidence`. So do the
+first determination and any after a gap of `gap_s` without updates: there is no door crossing to
+go by. A fused estimate while the tag's WSN-only twin has had no update for `gap_s` (no ranges:
+predict-only, or camera boxes alone) is no evidence: the state is unknown then. States:
+`unknown` until the track has started (and while it is predict-only), `inside`, `outside`. Each
+change is a `Transition`: `boarded` (into inside), `alighted` (inside to outside) or `outside`
+(the first determination of a tag that was never inside: a state, not an event), stamped with
+the crossing (the time the track crossed the door line, interpolated between updates; for a
+first determination, the first update).
 """
 from __future__ import annotations
 
@@ -132,7 +133,8 @@ def shared_edges(a: np.ndarray, b: np.ndarray, tolerance: float = 1e-6) -> list[
         length = float(np.hypot(*d))
         for j in range(len(b)):
             r, s = b[j], b[(j + 1) % len(b)]
-            if abs(_cross(d, r - p)) > tolerance * length or abs(_cross(d, s - p)) > tolerance * length:
+            off_line = tolerance * length
+            if abs(_cross(d, r - p)) > off_line or abs(_cross(d, s - p)) > off_line:
                 continue  # not on the same line
             tr, ts = float(np.dot(r - p, d)) / length**2, float(np.dot(s - p, d)) / length**2
             lo, hi = max(0.0, min(tr, ts)), min(1.0, max(tr, ts))
@@ -438,7 +440,8 @@ class Registrar:
             self._evidence[side] = 0.0
             self._run_start.pop(side, None)
             # where was the track APPROACH_S before? (mean position; none known: from afar)
-            before = [p for t, p in self._path if stamp - APPROACH_S[1] <= t <= stamp - APPROACH_S[0]]
+            before = [p for t, p in self._path
+                      if stamp - APPROACH_S[1] <= t <= stamp - APPROACH_S[0]]
             self._approached[side] = (point is None or not before or float(
                 np.hypot(*(np.mean(before, axis=0) - point))) >= self.config.approach_m)
         self._door_side = side
