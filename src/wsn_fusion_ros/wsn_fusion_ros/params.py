@@ -176,7 +176,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("registration.leave_probability", float, 0.27, "outside evidence accumulates while "
               "P(inside) is below this: d(evidence)/dt = logit(leave_probability) - logit(P)",
               lambda v: None if 0.0 < v < 0.5 else "must be in (0, 0.5)"),
-    ParamSpec("registration.evidence", float, 2.0, "log-odds x seconds of evidence (|logit P| "
+    ParamSpec("registration.evidence", float, 1.8, "log-odds x seconds of evidence (|logit P| "
               "capped at registration.max_log_odds) that change the registered state after a "
               "door crossing", _positive),
     ParamSpec("registration.first_evidence", float, 4.0, "log-odds x seconds of evidence for a "

@@ -55,7 +55,7 @@ class RegistrationConfig:
     enter_probability: float = 0.73
     leave_probability: float = 0.27
     min_dwell_s: float = 0.5
-    evidence: float = 2.0
+    evidence: float = 1.8
     first_evidence: float = 4.0
     max_log_odds: float = 4.0
     gap_s: float = 1.0
