@@ -344,9 +344,7 @@ class FusionNode(Node):
 def _range_error_values(learned: dict[str, dict[str, float]]) -> dict[str, str]:
     """Diagnostic values of what the radio-only filter learned per anchor (module range_errors):
     range_bias_m.<anchor>, range_bias_sigma_m.<anchor>, range_noise_sigma_m.<anchor>."""
-    names = {"bias_m": "range_bias_m", "bias_sigma_m": "range_bias_sigma_m",
-             "noise_sigma_m": "range_noise_sigma_m"}
-    return {f"{names[key]}.{anchor}": f"{value:.3f}" for anchor, values in sorted(learned.items())
+    return {f"range_{key}.{anchor}": f"{value:.3f}" for anchor, values in sorted(learned.items())
             for key, value in values.items()}
 
 

@@ -77,13 +77,19 @@ class ErrorStates:
         """Number of error states."""
         return len(self.decay)
 
+    def bias_of(self, anchor: str, x: np.ndarray, P: np.ndarray) -> tuple[float, float]:
+        """The range bias estimate of an anchor and its sigma in state (x, P), metres ((0, 0)
+        without bias states; the same for all anchors with a common bias)."""
+        if self.bias == "none":
+            return 0.0, 0.0
+        column = self.columns[anchor][0]
+        return float(x[column]), float(np.sqrt(P[column, column]))
+
     def biases(self, x: np.ndarray, P: np.ndarray) -> dict[str, tuple[float, float]]:
-        """{anchor: (bias estimate, its sigma)}, metres (the same for all with a common bias;
-        empty without bias states)."""
+        """{anchor: `bias_of` it} (empty without bias states)."""
         if self.bias == "none":
             return {}
-        return {anchor: (float(x[cols[0]]), float(np.sqrt(P[cols[0], cols[0]])))
-                for anchor, cols in self.columns.items()}
+        return {anchor: self.bias_of(anchor, x, P) for anchor in self.columns}
 
 
 class NoiseLearner:

@@ -297,11 +297,9 @@ class TagTracker:
         return self.noise.variance(m.anchor_id, self._given_variance(m))
 
     def bias(self, anchor_id: str) -> tuple[float, float]:
-        """The range bias estimate of an anchor and its sigma, m ((0, 0) without bias states)."""
-        if self.errors.bias == "none" or not self.initialised:
-            return 0.0, 0.0
-        column = self.errors.columns[anchor_id][0]
-        return float(self.x[column]), float(np.sqrt(self.P[column, column]))
+        """The range bias estimate of an anchor and its sigma, m ((0, 0) without bias states
+        or before the start)."""
+        return self.errors.bias_of(anchor_id, self.x, self.P) if self.initialised else (0.0, 0.0)
 
     def range_errors(self) -> dict[str, dict[str, float]]:
         """Per anchor what was learned: `bias_m` and `bias_sigma_m` (with bias states) and
