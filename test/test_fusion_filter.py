@@ -127,8 +127,9 @@ def test_gate_rejects_5m_outlier_and_keeps_1_sigma_range():
     assert ekf.update_scalar(x, P, 5.0, h, r, gate=10.83) is None
     assert ekf.update_scalar(x, P, 1.0 * sigma, h, r, gate=10.83) is not None
     S = ekf.innovation_covariance(P, h[None, :], np.array([[r]]))
-    assert ekf.passes_gate(ekf.mahalanobis_squared(np.array([sigma]), S), 10.83)
-    assert not ekf.passes_gate(ekf.mahalanobis_squared(np.array([5.0]), S), 10.83)
+    inside, outside = ekf.mahalanobis_squared(np.array([[sigma], [5.0]]), S)
+    assert ekf.passes_gate(inside, 10.83)
+    assert not ekf.passes_gate(outside, 10.83)
 
 
 def test_multilateration_start_does_not_take_the_mirror_image_behind_a_wall():

@@ -15,6 +15,7 @@ from scipy.optimize import linear_sum_assignment
 from people_detector.detections import Box
 
 from . import ekf, integrity
+from .camera_measurement import CameraObservation, prepare_boxes
 from .image_tracks import FrameTracks
 from .tracker import Estimate, TagTracker
 
@@ -31,17 +32,19 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     active = [(tag, t) for tag, t in trackers.items() if t.accepts_frame(stamp, boxes, frame_id)]
     if not active:
         return []
+    first = active[0][1]  # the tags of one fusion share its camera models and settings
+    frame = prepare_boxes(boxes, first.cameras[frame_id], first.config.camera)
     cost = np.full((len(active), len(boxes)), OUTSIDE_GATE)
-    observations = {}
+    observations: list[dict[int, CameraObservation]] = [{} for _ in active]  # per row, by column
     bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
     for row, (_, tracker) in enumerate(active):
         tracker.predict_to(stamp)
         allowed = bindings[row].allowed(tracks.ids) if bindings[row] else None
-        for d2, column, observation in tracker.camera_candidates(boxes, frame_id, allowed):
+        for d2, column, observation in tracker.camera_candidates(frame, frame_id, allowed):
             if ekf.passes_gate(d2, tracker.camera_gate(observation)):
                 cost[row, column] = d2
-                observations[row, column] = observation
-    pairs = dict((r, c) for r, c in zip(*linear_sum_assignment(cost)) if (r, c) in observations)
+                observations[row][column] = observation
+    pairs = dict((r, c) for r, c in zip(*linear_sum_assignment(cost)) if c in observations[r])
     taken = set(pairs.values())
     updates = []
     assigned = set()
@@ -49,7 +52,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         column = pairs.get(row)
         if column is not None:
             assigned.add(row)
-            rivals = [cost[row, c] for (r, c) in observations if r == row and c not in taken]
+            rivals = [cost[row, c] for c in observations[row] if c not in taken]
             if integrity.ambiguous(cost[row, column], rivals, tracker.config.camera.ambiguity_chi2):
                 tracker.counts["rejected_detections.ambiguous"] += 1
                 column = None
@@ -57,7 +60,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
                 tracks, None if column is None else tracks.ids[column]):
             continue
         if column is not None:
-            updates.append((tag, tracker.apply_camera(observations[row, column],
+            updates.append((tag, tracker.apply_camera(observations[row][column],
                                                       cost[row, column])))
     for row, (_, tracker) in enumerate(active):
         if row not in assigned:

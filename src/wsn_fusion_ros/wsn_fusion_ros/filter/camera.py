@@ -86,13 +86,16 @@ class CameraModel:
         return _project(self._AR, self._back_projection[1],
                         np.asarray(point_world, dtype=np.float64))
 
-    def back_project(self, pixel: Sequence[float], lam: float) -> np.ndarray:
-        """Eq. 17-18: the world point seen at `pixel` with homogeneous scale `lam`.
+    def back_project(self, pixel: Sequence[float] | np.ndarray, lam: float) -> np.ndarray:
+        """Eq. 17-18: the world point seen at `pixel` (u, v), or the points of pixels (n, 2), with
+        homogeneous scale `lam`.
 
         Solves (A R) p_W = lambda p_C - A t by the normal equation of Eq. 18.
         """
         normal_inverse, At = self._back_projection
-        return _back_project(normal_inverse, At, float(pixel[0]), float(pixel[1]), float(lam))
+        pixels = np.asarray(pixel, dtype=float)
+        homogeneous = np.concatenate([pixels, np.ones(pixels.shape[:-1] + (1,))], axis=-1)
+        return (lam * homogeneous - At) @ normal_inverse.T
 
     def projection_jacobian(self, point_world: np.ndarray) -> np.ndarray:
         """2x3 Jacobian d(u, v)/d p_W of the projection at a world point."""
@@ -107,13 +110,14 @@ class CameraModel:
         axis = self.world_from_optical[:2, 0]
         return axis / np.linalg.norm(axis)
 
-    def undistort(self, pixel: Sequence[float]) -> np.ndarray:
-        """Pixel with lens distortion D removed, in the same (ideal pinhole) pixel coordinates."""
-        if not self.has_distortion:
-            return np.asarray(pixel, dtype=float)
-        points = np.asarray(pixel, dtype=np.float64).reshape(1, 1, 2)
-        return cv2.undistortPointsIter(points, self.K, self.D, None, self.K, UNDISTORT_CRITERIA
-                                       ).reshape(2)
+    def undistort(self, pixel: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Pixel (u, v), or pixels (n, 2), with lens distortion D removed, in the same (ideal
+        pinhole) pixel coordinates."""
+        pixels = np.asarray(pixel, dtype=np.float64)
+        if not self.has_distortion or not pixels.size:
+            return pixels
+        return cv2.undistortPointsIter(pixels.reshape(-1, 1, 2), self.K, self.D, None, self.K,
+                                       UNDISTORT_CRITERIA).reshape(pixels.shape)
 
     def distort(self, pixel: Sequence[float]) -> np.ndarray:
         """Inverse of `undistort`: where an ideal pinhole pixel appears through the lens."""
@@ -130,11 +134,6 @@ class CameraModel:
 def _project(AR, At, point):  # pragma: no cover  (compiled by numba)
     homogeneous = AR @ point + At
     return homogeneous[:2] / homogeneous[2], homogeneous[2]
-
-
-@njit(cache=True)
-def _back_project(normal_inverse, At, u, v, lam):  # pragma: no cover
-    return normal_inverse @ (lam * np.array([u, v, 1.0]) - At)
 
 
 def look_at_orientation(position: Sequence[float], target: Sequence[float]) -> np.ndarray:

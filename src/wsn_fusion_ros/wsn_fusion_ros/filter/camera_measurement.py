@@ -12,12 +12,13 @@ people lined up along the camera's axis.
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
 from people_detector.detections import Box
 
+from . import ekf
 from .camera import CameraModel
 from ..params import CameraConfig
 from .ranges import tag_point
@@ -26,7 +27,7 @@ POSITION_COLUMNS = [0, 2]
 
 
 class CameraObservation(NamedTuple):
-    """Innovation y (at the predicted state), Jacobian H (m x 4) and noise R (m x m) of one box."""
+    """Innovation y (at the predicted state), Jacobian H (m x n) and noise R (m x m) of one box."""
 
     innovation: np.ndarray
     H: np.ndarray
@@ -40,53 +41,105 @@ class CameraObservation(NamedTuple):
         return len(self.innovation)
 
 
+class FrameBoxes(NamedTuple):
+    """One camera frame's boxes with what every tag's observation of them shares, computed once
+    per frame: scores, heights (pixels) and the undistorted centres less the detector's mean
+    offset (`box_centre_bias`, in box heights)."""
+
+    boxes: Sequence[Box]
+    scores: np.ndarray
+    heights: np.ndarray
+    pixels: np.ndarray  # (n, 2)
+
+
+def prepare_boxes(boxes: Sequence[Box], camera: CameraModel, config: CameraConfig) -> FrameBoxes:
+    """FrameBoxes of a frame of `camera`."""
+    n = len(boxes)
+    scores = np.array([b.score for b in boxes], dtype=float)
+    heights = np.array([b.height for b in boxes], dtype=float)
+    centres = np.array([(b.u, b.v) for b in boxes], dtype=float).reshape(n, 2)
+    debiased = centres - heights[:, None] * np.asarray(config.box_centre_bias, dtype=float)
+    return FrameBoxes(boxes, scores, heights, camera.undistort(debiased))
+
+
+class BoxObservations(NamedTuple):
+    """Every box of a frame as an observation from one predicted state: innovation rows (n x m)
+    and the H and R they share; problems[i] is why box i cannot be one (None: it can)."""
+
+    innovations: np.ndarray
+    H: np.ndarray
+    R: np.ndarray
+    problems: list[str | None]
+    frame: FrameBoxes
+    camera_frame: str
+
+    def observation(self, index: int) -> CameraObservation:
+        """Box `index` as a CameraObservation."""
+        return CameraObservation(self.innovations[index], self.H, self.R,
+                                 self.frame.boxes[index], self.camera_frame)
+
+    def distances_squared(self, P: np.ndarray, indices: np.ndarray) -> np.ndarray:
+        """Squared Mahalanobis distances of the boxes `indices` given the state covariance P."""
+        S = ekf.innovation_covariance(P, self.H, self.R)
+        return ekf.mahalanobis_squared(np.ascontiguousarray(self.innovations[indices]), S)
+
+
+def observe_boxes(frame: FrameBoxes, x_pred: np.ndarray, camera: CameraModel,
+                  config: CameraConfig, tag_height: float, camera_frame: str = ""
+                  ) -> BoxObservations:
+    """Each box of a frame as an observation given the predicted state, or why it cannot be."""
+    n, dof = len(frame.boxes), 2 if config.measurement == "pixel" else 1
+    low = frame.scores < config.min_score
+    _, lam = camera.project(tag_point(x_pred, tag_height))
+    if lam <= 0.0:
+        return BoxObservations(np.zeros((n, dof)), np.zeros((dof, len(x_pred))), np.eye(dof),
+                               ["low_score" if weak else "behind_camera" for weak in low],
+                               frame, camera_frame)
+    plausible = _plausible_heights(frame.heights, camera.focal_length * config.person_height / lam,
+                                   config.height_ratio_max)
+    problems = ["low_score" if weak else None if fits else "implausible_size"
+                for weak, fits in zip(low, plausible)]
+    if config.measurement == "pixel":
+        innovations, H, R = _pixel_rows(frame.pixels, x_pred, camera, config)
+        return BoxObservations(innovations, H, R, problems, frame, camera_frame)
+    points = camera.back_project(frame.pixels, lam)
+    H = np.zeros((1, len(x_pred)))
+    if config.measurement == "paper":
+        H[0, 0] = 1.0
+        return BoxObservations(points[:, :1] - x_pred[0], H, np.array([[config.sigma_obj**2]]),
+                               problems, frame, camera_frame)
+    direction = camera.image_plane_direction()
+    H[0, POSITION_COLUMNS] = direction
+    sigma_metric = config.sigma_pixels * lam / camera.focal_length
+    R = np.array([[sigma_metric**2 + config.sigma_tag_offset**2]])
+    innovations = ((points[:, :2] - x_pred[POSITION_COLUMNS]) @ direction)[:, None]
+    return BoxObservations(innovations, H, R, problems, frame, camera_frame)
+
+
 def observe_box(
     box: Box, x_pred: np.ndarray, camera: CameraModel, config: CameraConfig, tag_height: float,
     camera_frame: str = "",
 ) -> CameraObservation | str:
     """Observation of `box` given the predicted state, or the reason it cannot be one."""
-    if box.score < config.min_score:
-        return "low_score"
-    _, lam = camera.project(tag_point(x_pred, tag_height))
-    if lam <= 0.0:
-        return "behind_camera"
-    if not _plausible_height(box.height, camera.focal_length * config.person_height / lam,
-                             config.height_ratio_max):
-        return "implausible_size"
-    pixel = camera.undistort(_debiased_centre(box, config))
-    if config.measurement == "pixel":
-        return _pixel_observation(box, pixel, x_pred, camera, config, camera_frame)
-    point = camera.back_project(pixel, lam)
-    H = np.zeros((1, len(x_pred)))
-    if config.measurement == "paper":
-        H[0, 0] = 1.0
-        return CameraObservation(np.array([point[0] - x_pred[0]]), H,
-                                 np.array([[config.sigma_obj**2]]), box, camera_frame)
-    direction = camera.image_plane_direction()
-    H[0, POSITION_COLUMNS] = direction
-    sigma_metric = config.sigma_pixels * lam / camera.focal_length
-    R = np.array([[sigma_metric**2 + config.sigma_tag_offset**2]])
-    return CameraObservation(np.array([direction @ (point[:2] - x_pred[POSITION_COLUMNS])]), H, R,
-                             box, camera_frame)
+    observed = observe_boxes(prepare_boxes([box], camera, config), x_pred, camera, config,
+                             tag_height, camera_frame)
+    return observed.problems[0] or observed.observation(0)
 
 
-def _pixel_observation(box: Box, pixel: np.ndarray, x_pred: np.ndarray, camera: CameraModel,
-                       config: CameraConfig, camera_frame: str) -> CameraObservation:
+def _pixel_rows(pixels: np.ndarray, x_pred: np.ndarray, camera: CameraModel, config: CameraConfig
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     body = np.array([x_pred[0], x_pred[2], config.box_centre_height])
     predicted, _ = camera.project(body)
     J = camera.projection_jacobian(body)[:, :2]
     H = np.zeros((2, len(x_pred)))
     H[:, POSITION_COLUMNS] = J
     R = np.eye(2) * config.sigma_pixels**2 + J @ J.T * config.sigma_tag_offset**2
-    return CameraObservation(pixel - predicted, H, R, box, camera_frame)
+    return pixels - predicted, H, R
 
 
-def _debiased_centre(box: Box, config: CameraConfig) -> tuple[float, float]:
-    """The box centre less the detector's mean offset (`box_centre_bias`, in box heights)."""
-    bias_u, bias_v = config.box_centre_bias
-    return box.u - bias_u * box.height, box.v - bias_v * box.height
-
-
-def _plausible_height(height: float, expected: float, ratio_max: float) -> bool:
-    """Box height within a factor `ratio_max` of the expected person height (pixels)."""
-    return ratio_max <= 0.0 or 1.0 / ratio_max <= height / expected <= ratio_max
+def _plausible_heights(heights: np.ndarray, expected: float, ratio_max: float) -> np.ndarray:
+    """Box heights within a factor `ratio_max` of the expected person height (pixels)."""
+    if ratio_max <= 0.0:
+        return np.ones(len(heights), dtype=bool)
+    ratio = heights / expected
+    return (1.0 / ratio_max <= ratio) & (ratio <= ratio_max)

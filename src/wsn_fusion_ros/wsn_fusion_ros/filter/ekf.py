@@ -19,9 +19,10 @@ def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.nda
 
 
 @njit(cache=True)
-def mahalanobis_squared(innovation: np.ndarray, S: np.ndarray) -> float:
-    """Squared Mahalanobis distance y^T S^-1 y of an innovation y, chi-square distributed."""
-    return np.sum(innovation * solve_spd(S, np.expand_dims(innovation, 1))[:, 0])
+def mahalanobis_squared(innovations: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distances y^T S^-1 y of innovations y (the rows, k x m, sharing one
+    innovation covariance S), chi-square distributed."""
+    return np.sum(innovations * solve_spd(S, np.ascontiguousarray(innovations.T)).T, axis=1)
 
 
 @njit(cache=True)

@@ -12,8 +12,6 @@ box gives no camera update, whatever else is in view.
 """
 from __future__ import annotations
 
-import dataclasses
-import math
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
@@ -41,19 +39,23 @@ class _Track:
     stamp: float
     velocity: tuple[float, float] = (0.0, 0.0)  # box centre, pixels per second
 
-    def predicted(self, stamp: float) -> Box:
-        dt = stamp - self.stamp
-        return dataclasses.replace(self.box, u=self.box.u + self.velocity[0] * dt,
-                                   v=self.box.v + self.velocity[1] * dt)
 
-
-def shift(predicted: Box, box: Box) -> float:
-    """How far a box is from a track's predicted box: centre distance in predicted box heights,
-    infinite when their heights differ by more than MAX_HEIGHT_RATIO."""
-    ratio = box.height / predicted.height
-    if not 1.0 / MAX_HEIGHT_RATIO <= ratio <= MAX_HEIGHT_RATIO:
-        return math.inf
-    return math.hypot(box.u - predicted.u, box.v - predicted.v) / predicted.height
+def shifts(tracks: Sequence[_Track], stamp: float, boxes: Sequence[Box]) -> np.ndarray:
+    """How far each box is from each track's predicted box (tracks x boxes): the centre distance
+    in the track's box heights (its centre moved on at its velocity to `stamp`), infinite where
+    the heights differ by more than a factor MAX_HEIGHT_RATIO."""
+    if not tracks or not boxes:
+        return np.zeros((len(tracks), len(boxes)))
+    predicted = np.array([(t.box.u + t.velocity[0] * (stamp - t.stamp),
+                           t.box.v + t.velocity[1] * (stamp - t.stamp), t.box.height)
+                          for t in tracks])
+    seen = np.array([(b.u, b.v, b.height) for b in boxes])
+    height = predicted[:, None, 2]
+    ratio = seen[None, :, 2] / height
+    distance = np.hypot(seen[None, :, 0] - predicted[:, None, 0],
+                        seen[None, :, 1] - predicted[:, None, 1]) / height
+    return np.where((1.0 / MAX_HEIGHT_RATIO <= ratio) & (ratio <= MAX_HEIGHT_RATIO), distance,
+                    np.inf)
 
 
 class BoxTracker:
@@ -68,7 +70,7 @@ class BoxTracker:
         """Link one frame's boxes to the tracks (new ones for the rest)."""
         self.tracks = {k: t for k, t in self.tracks.items() if stamp - t.stamp <= self.max_gap_s}
         live = list(self.tracks.values())
-        cost = np.array([[shift(t.predicted(stamp), b) for b in boxes] for t in live])
+        cost = shifts(live, stamp, boxes)
         ids: list[int | None] = [None] * len(boxes)
         if live and boxes:
             near_tracks = cost <= MAX_SHIFT

@@ -4,7 +4,7 @@ In a crowd the camera's box can belong to somebody else. A fused filter that too
 confident in the wrong place and, gating against its own state, would then refuse the very ranges
 that contradict it. Three guards keep it honest, each against the WSN-only twin that sees the
 same ranges and no camera (so no box can pull it away):
-- a box is used only where the twin agrees it may be the tag (`box_agrees_with_radio`);
+- a box is used only where the twin agrees it may be the tag (`boxes_agree_with_radio`);
 - a frame whose best box has a rival of nearly the same likelihood gives no update (`ambiguous`);
 - after every update the fused position must stay consistent with the twin's
   (`twin_distance_squared` within the integrity gate); when it does not, the fused filter takes
@@ -17,11 +17,9 @@ from typing import Sequence
 
 import numpy as np
 
-from people_detector.detections import Box
-
 from . import ekf
 from .camera import CameraModel
-from .camera_measurement import observe_box
+from .camera_measurement import FrameBoxes, observe_boxes
 from ..params import CameraConfig
 
 
@@ -37,15 +35,19 @@ def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.nd
     return float((c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / determinant)
 
 
-def box_agrees_with_radio(box: Box, twin_x: np.ndarray, twin_P: np.ndarray, camera: CameraModel,
-                          config: CameraConfig, tag_height: float, gate_1dof: float) -> bool:
-    """Whether the box passes the camera gate around the twin's prediction (same measurement)."""
-    observation = observe_box(box, twin_x, camera, config, tag_height)
-    if isinstance(observation, str):
-        return False
-    d2 = ekf.mahalanobis_squared(observation.innovation, ekf.innovation_covariance(
-        twin_P, observation.H, observation.R))
-    return ekf.passes_gate(d2, ekf.gate_for_dof(gate_1dof, observation.dof))
+def boxes_agree_with_radio(frame: FrameBoxes, indices: np.ndarray, twin_x: np.ndarray,
+                           twin_P: np.ndarray, camera: CameraModel, config: CameraConfig,
+                           tag_height: float, gate_1dof: float) -> np.ndarray:
+    """Which of the frame's boxes `indices` pass the camera gate around the twin's prediction
+    (same measurement)."""
+    seen = observe_boxes(frame, twin_x, camera, config, tag_height)
+    usable = np.array([seen.problems[i] is None for i in indices], dtype=bool)
+    agree = np.zeros(len(indices), dtype=bool)
+    if usable.any():
+        d2 = seen.distances_squared(twin_P, indices[usable])
+        gate = ekf.gate_for_dof(gate_1dof, seen.innovations.shape[1])
+        agree[usable] = gate <= 0.0 or d2 <= gate
+    return agree
 
 
 def ambiguous(best: float, rivals: Sequence[float], margin_chi2: float) -> bool:

@@ -23,7 +23,7 @@ from people_detector.detections import Box
 
 from . import ekf, integrity, motion
 from .camera import CameraModel
-from .camera_measurement import CameraObservation, observe_box
+from .camera_measurement import CameraObservation, FrameBoxes, observe_boxes, prepare_boxes
 from .image_tracks import FrameTracks, TrackBinding
 from ..params import FusionConfig
 from .range_errors import NO_COLUMNS, ErrorStates, NoiseLearner
@@ -173,7 +173,8 @@ class TagTracker:
         self.predict_to(stamp)
         binding = self.binding(frame_id, tracks)
         allowed = binding.allowed(tracks.ids) if binding else None
-        chosen = self._unambiguous_best(self.camera_candidates(boxes, frame_id, allowed))
+        frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
+        chosen = self._unambiguous_best(self.camera_candidates(frame, frame_id, allowed))
         if binding is not None and not binding.observe(
                 tracks, None if chosen is None else tracks.ids[chosen[1]]):
             return None
@@ -220,31 +221,35 @@ class TagTracker:
             return False
         return True
 
-    def camera_candidates(self, boxes: Sequence[Box], frame_id: str,
+    def camera_candidates(self, frame: FrameBoxes, frame_id: str,
                           allowed: Sequence[bool] | None = None
                           ) -> list[tuple[float, int, CameraObservation]]:
         """(squared Mahalanobis distance, box index, observation) of each usable box of a camera
-        (of the `allowed` ones, if given); with a radio twin, only the boxes that pass the camera
-        gate around the twin too."""
-        candidates = []
-        twin = self.radio.predicted(self.stamp) if self.radio is not None else None
-        for index, box in enumerate(boxes):
+        frame (of the `allowed` ones, if given); with a radio twin, only the boxes that pass the
+        camera gate around the twin too."""
+        camera = self.cameras[frame_id]
+        seen = observe_boxes(frame, self.x, camera, self.config.camera, self.config.tag_height,
+                             frame_id)
+        usable = []
+        for index, problem in enumerate(seen.problems):
             if allowed is not None and not allowed[index]:
                 continue
-            observation = observe_box(box, self.x, self.cameras[frame_id], self.config.camera,
-                                      self.config.tag_height, frame_id)
-            if isinstance(observation, str):
-                self.counts[f"rejected_detections.{observation}"] += 1
-                continue
-            if twin is not None and not integrity.box_agrees_with_radio(
-                    box, twin.x, twin.P, self.cameras[frame_id], self.config.camera,
-                    self.config.tag_height, self.config.gate_camera_chi2):
-                self.counts["rejected_detections.radio_disagrees"] += 1
-                continue
-            d2 = ekf.mahalanobis_squared(
-                observation.innovation, ekf.innovation_covariance(self.P, observation.H, observation.R))
-            candidates.append((d2, index, observation))
-        return candidates
+            if problem:
+                self.counts[f"rejected_detections.{problem}"] += 1
+            else:
+                usable.append(index)
+        indices = np.array(usable, dtype=np.int64)
+        twin = self.radio.predicted(self.stamp) if self.radio is not None else None
+        if twin is not None and len(indices):
+            agree = integrity.boxes_agree_with_radio(
+                frame, indices, twin.x, twin.P, camera, self.config.camera,
+                self.config.tag_height, self.config.gate_camera_chi2)
+            self.counts["rejected_detections.radio_disagrees"] += int(len(agree) - agree.sum())
+            indices = indices[agree]
+        if not len(indices):
+            return []
+        d2 = seen.distances_squared(self.P, indices)
+        return [(float(d), int(i), seen.observation(i)) for d, i in zip(d2, indices)]
 
     def camera_gate(self, observation: CameraObservation) -> float:
         """Chi-square gate for the observation's degrees of freedom (same tail probability)."""
@@ -404,8 +409,9 @@ class TagTracker:
         observation = None
         if self.pending_boxes:
             self.predict_to(stamp)
-            chosen = self._unambiguous_best(self.camera_candidates(self.pending_boxes[1],
-                                                                   self.pending_boxes[0]))
+            frame_id, boxes = self.pending_boxes
+            frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
+            chosen = self._unambiguous_best(self.camera_candidates(frame, frame_id))
             observation = None if chosen is None else chosen[2]
             self.pending_boxes = None
         if observation is None:
@@ -493,6 +499,6 @@ def compile_kernels() -> None:
                    1.0, *NO_CAMERA_ROWS)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
     ekf.update(x, P, *camera_rows)
-    ekf.mahalanobis_squared(camera_rows[0], ekf.innovation_covariance(P, *camera_rows[1:]))
+    ekf.mahalanobis_squared(camera_rows[0][None, :], ekf.innovation_covariance(P, *camera_rows[1:]))
     camera = CameraModel.from_pose(np.eye(3), np.zeros(5), np.zeros(3), (0.0, 0.0, 0.0, 1.0))
-    camera.back_project(camera.project(np.ones(3))[0], 1.0)
+    camera.project(np.ones(3))
