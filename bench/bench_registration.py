@@ -379,7 +379,7 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 10, profile: bo
         profiler.disable()
         print(f"profile of {ticks} ticks of {count} tags x {cameras} cameras (cumulative):",
               file=sys.stderr)
-        pstats.Stats(profiler, stream=sys.stderr).sort_stats("cumulative").print_stats(20)
+        pstats.Stats(profiler, stream=sys.stderr).sort_stats(os.environ.get("PROFILE_SORT", "cumulative")).print_stats(20)
     per_range = spent["ranges"] / spent["n_ranges"]
     per_frame = spent["frames"] / spent["n_frames"] if spent["n_frames"] else 0.0
     return {"tags_n": count, "cameras": cameras, "per_range": per_range, "per_frame": per_frame,

@@ -1,10 +1,12 @@
 """The camera model: Eq. 14 and Eq. 18 are inverses for any pose; Jacobian; lens distortion."""
+import dataclasses
+
 import numpy as np
 import pytest
 
 from people_detector.detections import Box
 from wsn_fusion_ros.filter.camera import CameraModel, look_at_orientation
-from wsn_fusion_ros.filter.camera_measurement import observe_box
+from wsn_fusion_ros.filter.camera_measurement import PROBLEMS, observe_box, observe_frame, prepare_boxes
 from wsn_fusion_ros.params import CameraConfig
 
 K = [500.0, 0, 320.0, 0, 510.0, 240.0, 0, 0, 1]
@@ -121,3 +123,62 @@ def test_implausible_boxes_are_refused_with_reason():
     assert observe_box(weak, x_pred, camera, _config("paper"), 1.0) == "low_score"
     behind = np.array([1.0, 0.0, -5.0, 0.0])
     assert observe_box(good, behind, camera, _config("paper"), 1.0) == "behind_camera"
+
+
+@pytest.mark.parametrize("measurement", ["paper", "image_plane", "pixel"])
+def test_a_frame_seen_by_several_tags_at_once_is_each_box_seen_by_each_tag(measurement):
+    """observe_frame (every tag x every box in array operations) against the one-point camera
+    calls, box by box and tag by tag: the batching mixes up no tag and no box."""
+    camera, config = tilted(), _config(measurement)
+    config = dataclasses.replace(config, box_centre_bias=(-0.04, 0.06))
+    rng = np.random.default_rng(7)
+    people = rng.uniform([0.0, 3.0, 1.0], [2.5, 12.0, 1.0], size=(6, 3))
+    boxes = [_box_at(camera, p) for p in people]
+    boxes[2] = Box(boxes[2].u, boxes[2].v, boxes[2].width, boxes[2].height, 0.1)  # low score
+    states = np.column_stack([rng.uniform(0.0, 2.5, 5), rng.normal(0, 1, 5),
+                              rng.uniform(3.0, 12.0, 5), rng.normal(0, 1, 5)])
+    states[3, 2] = -4.0  # behind the camera
+    frame = prepare_boxes(boxes, camera, config)
+    seen = observe_frame(frame, states, camera, config, 1.0, "cam")
+    found = {PROBLEMS[p] for observed in seen for p in observed.problems}
+    assert found == set(PROBLEMS)  # usable pairs and every reason are exercised
+    for x, observed in zip(states, seen):
+        lam = camera.project([x[0], x[2], 1.0])[1]
+        for i, box in enumerate(boxes):
+            problem = PROBLEMS[observed.problems[i]]
+            if box.score < 0.3:
+                assert problem == "low_score"
+                continue
+            if lam <= 0:
+                assert problem == "behind_camera"
+                continue
+            ratio = box.height / (camera.focal_length * 1.75 / lam)
+            assert (problem == "implausible_size") == (not 0.5 <= ratio <= 2.0)
+            if problem:
+                continue
+            pixel = camera.undistort([box.u + 0.04 * box.height, box.v - 0.06 * box.height])
+            if measurement == "pixel":
+                body = np.array([x[0], x[2], 1.0])
+                expected = pixel - camera.project(body)[0]
+                assert np.allclose(observed.H[:, [0, 2]], camera.projection_jacobian(body)[:, :2])
+            elif measurement == "paper":
+                expected = [camera.back_project(pixel, lam)[0] - x[0]]
+            else:
+                direction = camera.image_plane_direction()
+                expected = [direction @ (camera.back_project(pixel, lam)[:2] - x[[0, 2]])]
+            assert np.allclose(observed.innovations[i], expected, atol=1e-9)
+            single = observe_box(box, x, camera, config, 1.0, "cam")
+            assert np.allclose(single.innovation, expected, atol=1e-9)
+            assert np.allclose(single.R, observed.R) and single.camera_frame == "cam"
+
+
+def test_mahalanobis_distances_of_a_frame_are_each_boxes_own():
+    camera, config = tilted(), _config("pixel")
+    boxes = [_box_at(camera, [x, 7.0, 1.0]) for x in (0.5, 1.0, 2.0)]
+    x, P = np.array([1.0, 0.0, 7.0, 0.0]), np.diag([0.3, 1.0, 0.5, 1.0])
+    observed, = observe_frame(prepare_boxes(boxes, camera, config), x[None, :], camera, config, 1.0)
+    distances = observed.distances_squared(P, np.array([2, 0]))
+    for d2, i in zip(distances, (2, 0)):
+        y = observed.innovations[i]
+        S = observed.H @ P @ observed.H.T + observed.R
+        assert d2 == pytest.approx(y @ np.linalg.solve(S, y))

@@ -9,7 +9,7 @@ from people_detector.detections import Box
 from wsn_fusion_ros.filter import integrity
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import camera_models
-from wsn_fusion_ros.filter.image_tracks import BoxTracker, FrameTracks, TrackBinding
+from wsn_fusion_ros.filter.image_tracks import BoxTracker, FrameTracks, TrackBinding, shifts
 from wsn_fusion_ros.filter.camera_measurement import observe_box
 from wsn_fusion_ros.params import ParamError, build_config
 from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
@@ -110,6 +110,21 @@ def test_box_tracker_keeps_a_walker_through_misses_and_apart_from_a_neighbour():
     assert len(walker_ids) == 1 and len(neighbour_ids) == 1 and walker_ids != neighbour_ids
     later = tracker.update(3.0, [walker[-1]])  # seen again after the gap: a new track
     assert later.ids[0] not in walker_ids | neighbour_ids
+
+
+def test_track_shifts_are_centre_distances_in_box_heights_from_the_moved_on_track():
+    tracker = BoxTracker(max_gap_s=1.0)
+    tracker.update(0.0, [Box(100.0, 200.0, 20.0, 50.0), Box(300.0, 200.0, 20.0, 40.0)])
+    tracker.update(0.5, [Box(105.0, 200.0, 20.0, 50.0), Box(300.0, 200.0, 20.0, 40.0)])
+    walker, standing = tracker.tracks[1], tracker.tracks[2]
+    assert walker.velocity == pytest.approx((3.0, 0.0))  # 10 px/s smoothed by VELOCITY_GAIN
+    boxes = [Box(108.0, 240.0, 20.0, 50.0), Box(300.0, 210.0, 20.0, 70.0),
+             Box(300.0, 220.0, 20.0, 30.0)]
+    shift = shifts([walker, standing], 1.5, boxes)
+    assert shift[0, 0] == pytest.approx(np.hypot(108.0 - 108.0, 40.0) / 50.0)  # moved on 3 px
+    assert shift[1, 1] == np.inf  # 70 / 40 px: taller than MAX_HEIGHT_RATIO allows
+    assert shift[1, 2] == pytest.approx(20.0 / 40.0)  # 30 / 40 px is within it
+    assert shifts([], 1.5, boxes).shape == (0, 3)
 
 
 def test_box_tracker_breaks_tracks_where_people_meet_instead_of_swapping_them():

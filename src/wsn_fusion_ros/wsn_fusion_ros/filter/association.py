@@ -15,9 +15,9 @@ from scipy.optimize import linear_sum_assignment
 from people_detector.detections import Box
 
 from . import ekf, integrity
-from .camera_measurement import CameraObservation, prepare_boxes
+from .camera_measurement import prepare_boxes
 from .image_tracks import FrameTracks
-from .tracker import Estimate, TagTracker
+from .tracker import Estimate, TagTracker, observe_frame_of
 
 OUTSIDE_GATE = 1e12
 
@@ -34,17 +34,20 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         return []
     first = active[0][1]  # the tags of one fusion share its camera models and settings
     frame = prepare_boxes(boxes, first.cameras[frame_id], first.config.camera)
+    for _, tracker in active:
+        tracker.predict_to(stamp)
+    views = observe_frame_of([tracker for _, tracker in active], frame, frame_id)
     cost = np.full((len(active), len(boxes)), OUTSIDE_GATE)
-    observations: list[dict[int, CameraObservation]] = [{} for _ in active]  # per row, by column
+    gated: list[set[int]] = []  # per row, the columns inside the tag's gate
     bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
     for row, (_, tracker) in enumerate(active):
-        tracker.predict_to(stamp)
         allowed = bindings[row].allowed(tracks.ids) if bindings[row] else None
-        for d2, column, observation in tracker.camera_candidates(frame, frame_id, allowed):
-            if ekf.passes_gate(d2, tracker.camera_gate(observation)):
-                cost[row, column] = d2
-                observations[row][column] = observation
-    pairs = dict((r, c) for r, c in zip(*linear_sum_assignment(cost)) if c in observations[r])
+        distances, columns = tracker.camera_candidates(*views[row], allowed)
+        gate = tracker.camera_gate(views[row][0].dof)
+        inside = (distances <= gate) | (gate <= 0.0)  # a gate <= 0 is off (ekf.passes_gate)
+        cost[row, columns[inside]] = distances[inside]
+        gated.append(set(columns[inside].tolist()))
+    pairs = dict((r, c) for r, c in zip(*linear_sum_assignment(cost)) if c in gated[r])
     taken = set(pairs.values())
     updates = []
     assigned = set()
@@ -52,7 +55,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         column = pairs.get(row)
         if column is not None:
             assigned.add(row)
-            rivals = [cost[row, c] for c in observations[row] if c not in taken]
+            rivals = [cost[row, c] for c in gated[row] if c not in taken]
             if integrity.ambiguous(cost[row, column], rivals, tracker.config.camera.ambiguity_chi2):
                 tracker.counts["rejected_detections.ambiguous"] += 1
                 column = None
@@ -60,7 +63,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
                 tracks, None if column is None else tracks.ids[column]):
             continue
         if column is not None:
-            updates.append((tag, tracker.apply_camera(observations[row][column],
+            updates.append((tag, tracker.apply_camera(views[row][0].observation(column),
                                                       cost[row, column])))
     for row, (_, tracker) in enumerate(active):
         if row not in assigned:

@@ -13,7 +13,6 @@ from typing import Sequence
 
 import cv2
 import numpy as np
-from numba import njit
 from scipy.spatial.transform import Rotation
 
 # OpenCV's default 5 iterations leave pixels of error near the corners of strongly distorted lenses.
@@ -81,10 +80,15 @@ class CameraModel:
         """True when D has a non-zero coefficient."""
         return bool(np.any(self.D))
 
-    def project(self, point_world: np.ndarray) -> tuple[np.ndarray, float]:
-        """Eq. 14: lambda p_C = A [R|t] p_W; returns the pixel (u, v) and lambda (depth, m)."""
-        return _project(self._AR, self._back_projection[1],
-                        np.asarray(point_world, dtype=np.float64))
+    def project(self, point_world: Sequence[float] | np.ndarray
+                ) -> tuple[np.ndarray, float | np.ndarray]:
+        """Eq. 14: lambda p_C = A [R|t] p_W; returns the pixel (u, v) and lambda (depth, m), or
+        pixels (k, 2) and lambdas (k,) of points (k, 3)."""
+        points = np.asarray(point_world, dtype=float)
+        homogeneous = points @ self._AR.T + self._back_projection[1]
+        lam = homogeneous[..., 2]
+        pixel = homogeneous[..., :2] / lam[..., None]
+        return (pixel, float(lam)) if points.ndim == 1 else (pixel, lam)
 
     def back_project(self, pixel: Sequence[float] | np.ndarray, lam: float) -> np.ndarray:
         """Eq. 17-18: the world point seen at `pixel` (u, v), or the points of pixels (n, 2), with
@@ -97,12 +101,14 @@ class CameraModel:
         homogeneous = np.concatenate([pixels, np.ones(pixels.shape[:-1] + (1,))], axis=-1)
         return (lam * homogeneous - At) @ normal_inverse.T
 
-    def projection_jacobian(self, point_world: np.ndarray) -> np.ndarray:
-        """2x3 Jacobian d(u, v)/d p_W of the projection at a world point."""
-        p_cam = self.R @ np.asarray(point_world, dtype=float) + self.t
-        X, Y, Z = p_cam
+    def projection_jacobian(self, point_world: Sequence[float] | np.ndarray) -> np.ndarray:
+        """2x3 Jacobian d(u, v)/d p_W of the projection at a world point, or (k, 2, 3) at k."""
+        p_cam = np.asarray(point_world, dtype=float) @ self.R.T + self.t
+        X, Y, Z = p_cam[..., 0], p_cam[..., 1], p_cam[..., 2]
         fx, fy = self.K[0, 0], self.K[1, 1]
-        d_pixel_d_cam = np.array([[fx / Z, 0.0, -fx * X / Z**2], [0.0, fy / Z, -fy * Y / Z**2]])
+        zero = np.zeros_like(Z)
+        d_pixel_d_cam = np.stack([np.stack([fx / Z, zero, -fx * X / Z**2], axis=-1),
+                                  np.stack([zero, fy / Z, -fy * Y / Z**2], axis=-1)], axis=-2)
         return d_pixel_d_cam @ self.R
 
     def image_plane_direction(self) -> np.ndarray:
@@ -127,13 +133,6 @@ class CameraModel:
         rays = normalized.reshape(1, 1, 3)
         image, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), self.K, self.D)
         return image.reshape(2)
-
-
-# Compiled: numpy's per-call overhead is most of the cost of a 3x3 product.
-@njit(cache=True)
-def _project(AR, At, point):  # pragma: no cover  (compiled by numba)
-    homogeneous = AR @ point + At
-    return homogeneous[:2] / homogeneous[2], homogeneous[2]
 
 
 def look_at_orientation(position: Sequence[float], target: Sequence[float]) -> np.ndarray:

@@ -62,16 +62,26 @@ def prepare_boxes(boxes: Sequence[Box], camera: CameraModel, config: CameraConfi
     return FrameBoxes(boxes, scores, heights, camera.undistort(debiased))
 
 
+PROBLEMS = (None, "low_score", "behind_camera", "implausible_size")  # BoxObservations.problems
+USABLE, LOW_SCORE, BEHIND_CAMERA, IMPLAUSIBLE_SIZE = range(len(PROBLEMS))
+
+
 class BoxObservations(NamedTuple):
     """Every box of a frame as an observation from one predicted state: innovation rows (n x m)
-    and the H and R they share; problems[i] is why box i cannot be one (None: it can)."""
+    and the H and R they share; problems[i] is why box i cannot be one (an index into PROBLEMS,
+    USABLE when it can)."""
 
     innovations: np.ndarray
     H: np.ndarray
     R: np.ndarray
-    problems: list[str | None]
+    problems: np.ndarray
     frame: FrameBoxes
     camera_frame: str
+
+    @property
+    def dof(self) -> int:
+        """Number of measured components of each box (1, or 2 for a pixel)."""
+        return self.innovations.shape[1]
 
     def observation(self, index: int) -> CameraObservation:
         """Box `index` as a CameraObservation."""
@@ -84,36 +94,45 @@ class BoxObservations(NamedTuple):
         return ekf.mahalanobis_squared(np.ascontiguousarray(self.innovations[indices]), S)
 
 
-def observe_boxes(frame: FrameBoxes, x_pred: np.ndarray, camera: CameraModel,
+def observe_frame(frame: FrameBoxes, states: np.ndarray, camera: CameraModel,
                   config: CameraConfig, tag_height: float, camera_frame: str = ""
-                  ) -> BoxObservations:
-    """Each box of a frame as an observation given the predicted state, or why it cannot be."""
-    n, dof = len(frame.boxes), 2 if config.measurement == "pixel" else 1
-    low = frame.scores < config.min_score
-    _, lam = camera.project(tag_point(x_pred, tag_height))
-    if lam <= 0.0:
-        return BoxObservations(np.zeros((n, dof)), np.zeros((dof, len(x_pred))), np.eye(dof),
-                               ["low_score" if weak else "behind_camera" for weak in low],
-                               frame, camera_frame)
-    plausible = _plausible_heights(frame.heights, camera.focal_length * config.person_height / lam,
-                                   config.height_ratio_max)
-    problems = ["low_score" if weak else None if fits else "implausible_size"
-                for weak, fits in zip(low, plausible)]
+                  ) -> list[BoxObservations]:
+    """Each box of a frame as an observation given each of several predicted states (rows of
+    `states`, one per tag), computed for all the tags at once."""
+    count, size = states.shape
+    dof = 2 if config.measurement == "pixel" else 1
+    tags = np.column_stack([states[:, 0], states[:, 2], np.full(count, tag_height)])
+    _, lam = camera.project(tags)
+    behind = lam <= 0.0
+    depth = np.where(behind, 1.0, lam)
+    expected = camera.focal_length * config.person_height / depth
+    problems = np.where(_plausible_heights(frame.heights[None, :], expected[:, None],
+                                           config.height_ratio_max), USABLE, IMPLAUSIBLE_SIZE)
+    problems[behind, :] = BEHIND_CAMERA
+    problems[:, frame.scores < config.min_score] = LOW_SCORE
+    H = np.zeros((count, dof, size))
     if config.measurement == "pixel":
-        innovations, H, R = _pixel_rows(frame.pixels, x_pred, camera, config)
-        return BoxObservations(innovations, H, R, problems, frame, camera_frame)
-    points = camera.back_project(frame.pixels, lam)
-    H = np.zeros((1, len(x_pred)))
-    if config.measurement == "paper":
-        H[0, 0] = 1.0
-        return BoxObservations(points[:, :1] - x_pred[0], H, np.array([[config.sigma_obj**2]]),
-                               problems, frame, camera_frame)
-    direction = camera.image_plane_direction()
-    H[0, POSITION_COLUMNS] = direction
-    sigma_metric = config.sigma_pixels * lam / camera.focal_length
-    R = np.array([[sigma_metric**2 + config.sigma_tag_offset**2]])
-    innovations = ((points[:, :2] - x_pred[POSITION_COLUMNS]) @ direction)[:, None]
-    return BoxObservations(innovations, H, R, problems, frame, camera_frame)
+        body = np.column_stack([states[:, 0], states[:, 2], np.full(count, config.box_centre_height)])
+        predicted, _ = camera.project(body)
+        J = camera.projection_jacobian(body)[:, :, :2]
+        H[:, :, POSITION_COLUMNS] = J
+        R = np.eye(2) * config.sigma_pixels**2 + J @ J.transpose(0, 2, 1) * config.sigma_tag_offset**2
+        innovations = frame.pixels[None, :, :] - predicted[:, None, :]
+    else:
+        points = camera.back_project(frame.pixels[None, :, :], depth[:, None, None])
+        if config.measurement == "paper":
+            H[:, 0, 0] = 1.0
+            R = np.full((count, 1, 1), config.sigma_obj**2)
+            innovations = points[:, :, :1] - states[:, None, :1]
+        else:
+            direction = camera.image_plane_direction()
+            H[:, 0, POSITION_COLUMNS] = direction
+            sigma_metric = config.sigma_pixels * depth / camera.focal_length
+            R = (sigma_metric**2 + config.sigma_tag_offset**2).reshape(count, 1, 1)
+            innovations = ((points[:, :, :2] - states[:, None, POSITION_COLUMNS]) @ direction
+                           )[:, :, None]
+    return [BoxObservations(innovations[k], H[k], R[k], problems[k], frame, camera_frame)
+            for k in range(count)]
 
 
 def observe_box(
@@ -121,25 +140,13 @@ def observe_box(
     camera_frame: str = "",
 ) -> CameraObservation | str:
     """Observation of `box` given the predicted state, or the reason it cannot be one."""
-    observed = observe_boxes(prepare_boxes([box], camera, config), x_pred, camera, config,
-                             tag_height, camera_frame)
-    return observed.problems[0] or observed.observation(0)
+    observed, = observe_frame(prepare_boxes([box], camera, config), np.asarray(x_pred)[None, :],
+                              camera, config, tag_height, camera_frame)
+    problem = PROBLEMS[observed.problems[0]]
+    return problem or observed.observation(0)
 
 
-def _pixel_rows(pixels: np.ndarray, x_pred: np.ndarray, camera: CameraModel, config: CameraConfig
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    body = np.array([x_pred[0], x_pred[2], config.box_centre_height])
-    predicted, _ = camera.project(body)
-    J = camera.projection_jacobian(body)[:, :2]
-    H = np.zeros((2, len(x_pred)))
-    H[:, POSITION_COLUMNS] = J
-    R = np.eye(2) * config.sigma_pixels**2 + J @ J.T * config.sigma_tag_offset**2
-    return pixels - predicted, H, R
-
-
-def _plausible_heights(heights: np.ndarray, expected: float, ratio_max: float) -> np.ndarray:
-    """Box heights within a factor `ratio_max` of the expected person height (pixels)."""
-    if ratio_max <= 0.0:
-        return np.ones(len(heights), dtype=bool)
+def _plausible_heights(heights: np.ndarray, expected: np.ndarray, ratio_max: float) -> np.ndarray:
+    """Box heights within a factor `ratio_max` of the expected person heights (pixels)."""
     ratio = heights / expected
-    return (1.0 / ratio_max <= ratio) & (ratio <= ratio_max)
+    return (ratio_max <= 0.0) | ((1.0 / ratio_max <= ratio) & (ratio <= ratio_max))

@@ -18,9 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from . import ekf
-from .camera import CameraModel
-from .camera_measurement import FrameBoxes, observe_boxes
-from ..params import CameraConfig
+from .camera_measurement import USABLE, BoxObservations
 
 
 def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.ndarray) -> float:
@@ -35,17 +33,15 @@ def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.nd
     return float((c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / determinant)
 
 
-def boxes_agree_with_radio(frame: FrameBoxes, indices: np.ndarray, twin_x: np.ndarray,
-                           twin_P: np.ndarray, camera: CameraModel, config: CameraConfig,
-                           tag_height: float, gate_1dof: float) -> np.ndarray:
-    """Which of the frame's boxes `indices` pass the camera gate around the twin's prediction
-    (same measurement)."""
-    seen = observe_boxes(frame, twin_x, camera, config, tag_height)
-    usable = np.array([seen.problems[i] is None for i in indices], dtype=bool)
+def boxes_agree_with_radio(twin_seen: BoxObservations, indices: np.ndarray, twin_P: np.ndarray,
+                           gate_1dof: float) -> np.ndarray:
+    """Which of a frame's boxes `indices` pass the camera gate around the twin's prediction: the
+    frame as the twin sees it (same measurement) and the twin's covariance."""
+    usable = twin_seen.problems[indices] == USABLE
     agree = np.zeros(len(indices), dtype=bool)
     if usable.any():
-        d2 = seen.distances_squared(twin_P, indices[usable])
-        gate = ekf.gate_for_dof(gate_1dof, seen.innovations.shape[1])
+        d2 = twin_seen.distances_squared(twin_P, indices[usable])
+        gate = ekf.gate_for_dof(gate_1dof, twin_seen.dof)
         agree[usable] = gate <= 0.0 or d2 <= gate
     return agree
 

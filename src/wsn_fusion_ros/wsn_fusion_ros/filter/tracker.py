@@ -23,7 +23,8 @@ from people_detector.detections import Box
 
 from . import ekf, integrity, motion
 from .camera import CameraModel
-from .camera_measurement import CameraObservation, FrameBoxes, observe_boxes, prepare_boxes
+from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObservation, FrameBoxes,
+                                 observe_frame, prepare_boxes)
 from .image_tracks import FrameTracks, TrackBinding
 from ..params import FusionConfig
 from .range_errors import NO_COLUMNS, ErrorStates, NoiseLearner
@@ -49,6 +50,14 @@ class Estimate(NamedTuple):
     camera_used: bool
     box: Box | None = None
     camera_frame: str | None = None
+
+
+class TwinView(NamedTuple):
+    """A camera frame as a fused tracker's radio twin sees it: its observations of the boxes
+    from its prediction, and the predicted covariance."""
+
+    seen: BoxObservations
+    P: np.ndarray
 
 
 class RangeWindow:
@@ -174,11 +183,12 @@ class TagTracker:
         binding = self.binding(frame_id, tracks)
         allowed = binding.allowed(tracks.ids) if binding else None
         frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
-        chosen = self._unambiguous_best(self.camera_candidates(frame, frame_id, allowed))
+        (seen, twin), = observe_frame_of([self], frame, frame_id)
+        chosen = self._unambiguous_best(seen, *self.camera_candidates(seen, twin, allowed))
         if binding is not None and not binding.observe(
                 tracks, None if chosen is None else tracks.ids[chosen[1]]):
             return None
-        return None if chosen is None else self.apply_camera(chosen[2], chosen[0])
+        return None if chosen is None else self.apply_camera(seen.observation(chosen[1]), chosen[0])
 
     def binding(self, frame_id: str, tracks: FrameTracks | None) -> TrackBinding | None:
         """The tag's image-track binding for a camera (None without tracks or when disabled)."""
@@ -190,17 +200,20 @@ class TagTracker:
                                                    camera.track_release_misses)
         return self.bindings[frame_id]
 
-    def _unambiguous_best(self, candidates: list[tuple[float, int, CameraObservation]]
-                          ) -> tuple[float, int, CameraObservation] | None:
-        """The candidate nearest the prediction, unless a rival inside the gate is nearly as near."""
-        if not candidates:
+    def _unambiguous_best(self, seen: BoxObservations, distances: np.ndarray, indices: np.ndarray
+                          ) -> tuple[float, int] | None:
+        """(squared distance, box index) of the candidate nearest the prediction, unless a rival
+        inside the gate is nearly as near."""
+        if not len(indices):
             return None
-        candidates = sorted(candidates, key=lambda c: c[0])
-        rivals = [d2 for d2, _, o in candidates[1:] if ekf.passes_gate(d2, self.camera_gate(o))]
-        if integrity.ambiguous(candidates[0][0], rivals, self.config.camera.ambiguity_chi2):
+        order = np.argsort(distances, kind="stable")
+        best, rivals = distances[order[0]], distances[order[1:]]
+        gate = self.camera_gate(seen.dof)
+        rivals = [float(d2) for d2 in rivals if ekf.passes_gate(d2, gate)]
+        if integrity.ambiguous(best, rivals, self.config.camera.ambiguity_chi2):
             self.counts["rejected_detections.ambiguous"] += 1
             return None
-        return candidates[0]
+        return float(best), int(indices[order[0]])
 
     def accepts_frame(self, stamp: float, boxes: Sequence[Box], frame_id: str) -> bool:
         """Count the frame; True when it can update this filter (camera, boxes, state, order)."""
@@ -221,44 +234,38 @@ class TagTracker:
             return False
         return True
 
-    def camera_candidates(self, frame: FrameBoxes, frame_id: str,
+    def camera_candidates(self, seen: BoxObservations, twin: TwinView | None,
                           allowed: Sequence[bool] | None = None
-                          ) -> list[tuple[float, int, CameraObservation]]:
-        """(squared Mahalanobis distance, box index, observation) of each usable box of a camera
-        frame (of the `allowed` ones, if given); with a radio twin, only the boxes that pass the
-        camera gate around the twin too."""
-        camera = self.cameras[frame_id]
-        seen = observe_boxes(frame, self.x, camera, self.config.camera, self.config.tag_height,
-                             frame_id)
-        usable = []
-        for index, problem in enumerate(seen.problems):
-            if allowed is not None and not allowed[index]:
-                continue
-            if problem:
-                self.counts[f"rejected_detections.{problem}"] += 1
-            else:
-                usable.append(index)
-        indices = np.array(usable, dtype=np.int64)
-        twin = self.radio.predicted(self.stamp) if self.radio is not None else None
+                          ) -> tuple[np.ndarray, np.ndarray]:
+        """(squared Mahalanobis distances, box indices) of the usable boxes of a camera frame (of
+        the `allowed` ones, if given) as this filter has `seen` it (observe_frame_of); with its
+        radio `twin`'s view of the frame, only the boxes that pass the camera gate around the
+        twin too."""
+        considered = seen.problems if allowed is None else seen.problems[np.asarray(allowed, bool)]
+        for problem, count in enumerate(np.bincount(considered, minlength=len(PROBLEMS))):
+            if problem != USABLE and count:
+                self.counts[f"rejected_detections.{PROBLEMS[problem]}"] += int(count)
+        usable = seen.problems == USABLE
+        if allowed is not None:
+            usable &= np.asarray(allowed, dtype=bool)
+        indices = np.flatnonzero(usable)
         if twin is not None and len(indices):
-            agree = integrity.boxes_agree_with_radio(
-                frame, indices, twin.x, twin.P, camera, self.config.camera,
-                self.config.tag_height, self.config.gate_camera_chi2)
+            agree = integrity.boxes_agree_with_radio(twin.seen, indices, twin.P,
+                                                     self.config.gate_camera_chi2)
             self.counts["rejected_detections.radio_disagrees"] += int(len(agree) - agree.sum())
             indices = indices[agree]
         if not len(indices):
-            return []
-        d2 = seen.distances_squared(self.P, indices)
-        return [(float(d), int(i), seen.observation(i)) for d, i in zip(d2, indices)]
+            return np.zeros(0), indices
+        return seen.distances_squared(self.P, indices), indices
 
-    def camera_gate(self, observation: CameraObservation) -> float:
-        """Chi-square gate for the observation's degrees of freedom (same tail probability)."""
-        return ekf.gate_for_dof(self.config.gate_camera_chi2, observation.dof)
+    def camera_gate(self, dof: int) -> float:
+        """Chi-square gate for a camera measurement's degrees of freedom (same tail probability)."""
+        return ekf.gate_for_dof(self.config.gate_camera_chi2, dof)
 
     def apply_camera(self, observation: CameraObservation, distance_squared: float
                      ) -> Estimate | None:
         """Gate and fuse one camera observation (sequential mode)."""
-        if not ekf.passes_gate(distance_squared, self.camera_gate(observation)):
+        if not ekf.passes_gate(distance_squared, self.camera_gate(observation.dof)):
             self.counts["rejected_detections.gated"] += 1
             return None
         if observation.dof == 1:
@@ -411,8 +418,9 @@ class TagTracker:
             self.predict_to(stamp)
             frame_id, boxes = self.pending_boxes
             frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
-            chosen = self._unambiguous_best(self.camera_candidates(frame, frame_id))
-            observation = None if chosen is None else chosen[2]
+            (seen, twin), = observe_frame_of([self], frame, frame_id)
+            chosen = self._unambiguous_best(seen, *self.camera_candidates(seen, twin))
+            observation = None if chosen is None else seen.observation(chosen[1])
             self.pending_boxes = None
         if observation is None:
             camera = NO_CAMERA_ROWS
@@ -431,6 +439,26 @@ class TagTracker:
         if observation is None:
             return Estimate(self.stamp, self.x, self.P, False)
         return Estimate(self.stamp, self.x, self.P, True, observation.box, observation.camera_frame)
+
+
+def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id: str
+                     ) -> list[tuple[BoxObservations, TwinView | None]]:
+    """A camera frame as each (started) fused tracker sees it from its state and as its radio
+    twin sees it from the twin's prediction (None without a started twin), all at once; the
+    trackers of one fusion share its camera models and settings."""
+    first = trackers[0]
+    camera, settings, height = first.cameras[frame_id], first.config.camera, first.config.tag_height
+    seen = observe_frame(frame, np.stack([t.x for t in trackers]), camera, settings, height,
+                         frame_id)
+    twins = {k: t.radio.predicted(t.stamp) for k, t in enumerate(trackers)
+             if t.radio is not None and t.radio.initialised}
+    views: list[TwinView | None] = [None] * len(trackers)
+    if twins:
+        observed = observe_frame(frame, np.stack([e.x for e in twins.values()]), camera, settings,
+                                 height, frame_id)
+        for (k, estimate), twin_seen in zip(twins.items(), observed):
+            views[k] = TwinView(twin_seen, estimate.P)
+    return list(zip(seen, views))
 
 
 NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0)))
