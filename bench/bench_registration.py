@@ -18,6 +18,7 @@ time of the measurement that confirmed it (matched on `confirmed_stamp`).
 
 usage: bench_registration.py [--quick] [--seconds S] [--runs TAGSxCAMERASxSHARDS ...]
                              [--core TAGSxCAMERAS ...] [--profile TAGSxCAMERAS]
+                             [--sort cumulative|tottime]
 """
 from __future__ import annotations
 
@@ -327,7 +328,7 @@ def measure(count: int, shards: int, cameras: int, seconds: float, env: dict, ou
             "crossings": true_crossings(count, *window)}
 
 
-def in_process(count: int, cameras: int, out: Path, ticks: int = 10, profile: bool = False
+def in_process(count: int, cameras: int, out: Path, ticks: int = 10, profile: str = ""
                ) -> dict:
     """The same load straight into the fusion core (LiveFusion, no ROS), after as many warm-up
     ticks: CPU per range (ranges and registration) and per camera frame (association included)."""
@@ -379,7 +380,7 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 10, profile: bo
         profiler.disable()
         print(f"profile of {ticks} ticks of {count} tags x {cameras} cameras (cumulative):",
               file=sys.stderr)
-        pstats.Stats(profiler, stream=sys.stderr).sort_stats(os.environ.get("PROFILE_SORT", "cumulative")).print_stats(20)
+        pstats.Stats(profiler, stream=sys.stderr).sort_stats(profile).print_stats(20)
     per_range = spent["ranges"] / spent["n_ranges"]
     per_frame = spent["frames"] / spent["n_frames"] if spent["n_frames"] else 0.0
     return {"tags_n": count, "cameras": cameras, "per_range": per_range, "per_frame": per_frame,
@@ -453,11 +454,13 @@ def main() -> int:
                         help="in-process timings TAGSxCAMERAS (default 150x0 150x1 150x4)")
     parser.add_argument("--profile", metavar="TAGSxCAMERAS",
                         help="only profile the in-process load (cProfile, on stderr)")
+    parser.add_argument("--sort", default="cumulative", choices=("cumulative", "tottime"),
+                        help="order of the profile's functions (default cumulative)")
     args = parser.parse_args()
     if args.profile:
         tags, cameras = (int(v) for v in args.profile.split("x"))
         with tempfile.TemporaryDirectory(prefix="bench_registration_") as tmp:
-            in_process(tags, cameras, Path(tmp), profile=True)
+            in_process(tags, cameras, Path(tmp), profile=args.sort)
         return 0
     seconds = args.seconds or (20.0 if args.quick else 60.0)
     env = private_ros_env()
