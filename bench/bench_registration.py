@@ -378,7 +378,7 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 10, profile: st
     if profiler:
         import pstats
         profiler.disable()
-        print(f"profile of {ticks} ticks of {count} tags x {cameras} cameras (cumulative):",
+        print(f"profile of {ticks} ticks of {count} tags x {cameras} cameras ({profile}):",
               file=sys.stderr)
         pstats.Stats(profiler, stream=sys.stderr).sort_stats(profile).print_stats(20)
     per_range = spent["ranges"] / spent["n_ranges"]
