@@ -50,6 +50,7 @@ from wsn_fusion_ros.sim.simulation import SCENARIOS
 from wsn_fusion_ros.sim.tram import AISLE_X, DOOR_WIDTH, DOORS_Y
 
 TAGS, RATE, FPS, CYCLE_S = 150, 10.0, 10.0, 40.0
+WARM_UP_TICKS = 40  # 4 s: the in-process timing leaves out the tags' start (multilateration)
 SETTLE_S, END_MARGIN_S = 4.0, 3.0  # s: crossings scored from the start + SETTLE_S to the end - END_MARGIN_S
 CAMERAS = ("camera", "door_1", "door_2", "door_3")  # the front camera and three door cameras
 BODY_HEIGHT, IMAGE = 1.75, (640, 480)
@@ -328,10 +329,11 @@ def measure(count: int, shards: int, cameras: int, seconds: float, env: dict, ou
             "crossings": true_crossings(count, *window)}
 
 
-def in_process(count: int, cameras: int, out: Path, ticks: int = 10, profile: str = ""
+def in_process(count: int, cameras: int, out: Path, ticks: int = 20, profile: str = ""
                ) -> dict:
-    """The same load straight into the fusion core (LiveFusion, no ROS), after as many warm-up
-    ticks: CPU per range (ranges and registration) and per camera frame (association included)."""
+    """The same load straight into the fusion core (LiveFusion, no ROS) for `ticks` after
+    WARM_UP_TICKS (every tag started, its stamps settled): CPU per range (ranges and
+    registration) and per camera frame (association included)."""
     import math as _math
 
     from wsn_fusion_ros.evaluation import camera_models as core_cameras
@@ -350,8 +352,8 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 10, profile: st
     base = time.time()
     spent = {"ranges": 0.0, "frames": 0.0, "n_ranges": 0, "n_frames": 0}
     profiler = None
-    for k in range(2 * ticks):
-        if profile and k == ticks:
+    for k in range(WARM_UP_TICKS + ticks):
+        if profile and k == WARM_UP_TICKS:
             import cProfile
             profiler = cProfile.Profile()
             profiler.enable()
@@ -370,7 +372,7 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 10, profile: st
             boxes = boxes_seen(model, [position(i, t, count) for i in range(count)],
                                scene["camera"]["box_centre_height"])
             fusion.add_detections(stamp, boxes, stamp, frame_id, stamp)
-        if k >= ticks:
+        if k >= WARM_UP_TICKS:
             spent["ranges"] += middle - start
             spent["frames"] += time.process_time() - middle
             spent["n_ranges"] += count
@@ -434,7 +436,7 @@ def report(runs: list[dict], core: list[dict], command: str) -> str:
               "crossings in that window. Latency is over those events."]
     if core:
         lines += ["", "The same load straight into the fusion core in this process (LiveFusion, no "
-                  "ROS; CPU time per measurement after 1 s of warm-up, the core share that 10 Hz "
+                  "ROS; CPU time per measurement over 2 s after 4 s of warm-up, the core share that 10 Hz "
                   "ranges and 10 fps per camera need):", "",
                   "| tags × cameras | per range (ranges + registration) | per camera frame "
                   "(association, image tracks, updates) | core share needed |",
