@@ -74,12 +74,15 @@ def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float, error_decay: np.n
 NO_ERROR_STATES = np.zeros(0)  # error_decay and error_noise of a filter with no error states
 
 
+_POSITION = np.array(POSITION_INDEX)
+_POSITION_BLOCK = np.ix_(POSITION_INDEX, POSITION_INDEX)  # built once: np.ix_ costs microseconds
+
+
 def position(x: np.ndarray) -> np.ndarray:
     """The (s_x, s_y) part of a state vector."""
-    return x[list(POSITION_INDEX)]
+    return x[_POSITION]
 
 
 def position_covariance(P: np.ndarray) -> np.ndarray:
     """The 2x2 (s_x, s_y) block of a state covariance."""
-    idx = list(POSITION_INDEX)
-    return P[np.ix_(idx, idx)]
+    return P[_POSITION_BLOCK]

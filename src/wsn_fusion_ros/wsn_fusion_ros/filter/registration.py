@@ -201,11 +201,13 @@ def _segments_intersect(a, b, c, d) -> bool:
             or (d4 == 0 and on(c, d, b)))
 
 
-def point_in_polygon(point: Sequence[float], vertices: np.ndarray) -> bool:
+def point_in_polygon(point: Sequence[float], vertices: np.ndarray | Sequence[Sequence[float]]
+                     ) -> bool:
     """Even-odd rule: whether a point lies inside a polygon (boundary points: either)."""
     x, y = float(point[0]), float(point[1])
+    corners = vertices.tolist() if isinstance(vertices, np.ndarray) else list(vertices)
     inside = False
-    for (x1, y1), (x2, y2) in zip(vertices, np.roll(vertices, -1, axis=0)):
+    for (x1, y1), (x2, y2) in zip(corners, corners[1:] + corners[:1]):
         if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
             inside = not inside
     return inside
@@ -248,34 +250,50 @@ def inside_probability(mean: Sequence[float], cov: np.ndarray,
     a = math.sqrt(max(sxx, 1e-18))
     b = sxy / a
     c = math.sqrt(max(syy - b * b, 1e-18))
+    mx, my = float(mean[0]), float(mean[1])
     total = 0.0
     for vertices in polygons:
-        dx, dy = vertices[:, 0] - mean[0], vertices[:, 1] - mean[1]
-        z1 = dx / a
-        whitened = np.column_stack([z1, (dy - b * z1) / c])
+        whitened = []
+        for x, y in vertices.tolist():
+            z1 = (x - mx) / a
+            whitened.append((z1, (y - my - b * z1) / c))
         total += _standard_mass(whitened)
     return min(max(total, 0.0), 1.0)
 
 
-def _standard_mass(w: np.ndarray) -> float:
-    """Mass of the standard 2-D normal over a polygon (vertices in whitened coordinates)."""
-    start, end = w, np.roll(w, -1, axis=0)
-    edge = end - start
-    length2 = np.einsum("ij,ij->i", edge, edge)
-    along = np.clip(-np.einsum("ij,ij->i", start, edge) / length2, 0.0, 1.0)
-    nearest = start + along[:, None] * edge
-    if np.sqrt(np.einsum("ij,ij->i", nearest, nearest).min()) > CERTAIN_RADIUS:
+def _standard_mass(w: list[tuple[float, float]]) -> float:
+    """Mass of the standard 2-D normal over a polygon (vertices in whitened coordinates). Plain
+    floats: at a handful of vertices numpy's per-call cost would be most of the time."""
+    edges = list(zip(w, w[1:] + w[:1]))
+    nearest = math.inf
+    for (ax, ay), (bx, by) in edges:
+        ex, ey = bx - ax, by - ay
+        along = min(max(-(ax * ex + ay * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        nearest = min(nearest, math.hypot(ax + along * ex, ay + along * ey))
+    if nearest > CERTAIN_RADIUS:
         return 1.0 if point_in_polygon((0.0, 0.0), w) else 0.0
-    length = np.sqrt(length2)
-    cross = start[:, 0] * end[:, 1] - start[:, 1] * end[:, 0]
-    d = np.abs(cross) / length
-    ok = d > 1e-12
-    d, length, cross = d[ok], length[ok], cross[ok]
-    tangent = edge[ok] / length[:, None]
-    ta = np.einsum("ij,ij->i", start[ok], tangent) / d
-    tb = np.einsum("ij,ij->i", end[ok], tangent) / d
-    mass = (np.arctan(tb) - np.arctan(ta)) / (2 * np.pi) - (owens_t(d, tb) - owens_t(d, ta))
-    return float(np.sum(np.sign(cross) * mass))
+    sweep, signs, d, ta, tb = 0.0, [], [], [], []
+    for (ax, ay), (bx, by) in edges:
+        ex, ey = bx - ax, by - ay
+        length = math.hypot(ex, ey)
+        cross = ax * by - ay * bx
+        distance = abs(cross) / length
+        if distance <= 1e-12:
+            continue  # the edge's line passes through the mean: no mass either side
+        tx, ty = ex / length, ey / length
+        start, end = (ax * tx + ay * ty) / distance, (bx * tx + by * ty) / distance
+        sign = math.copysign(1.0, cross)
+        sweep += sign * (math.atan(end) - math.atan(start))
+        signs.append(sign)
+        d.append(distance)
+        ta.append(start)
+        tb.append(end)
+    if not signs:
+        return 0.0
+    distances = np.array(d + d)
+    owen = owens_t(distances, np.array(tb + ta))
+    half = len(signs)
+    return sweep / (2 * math.pi) - float(np.dot(signs, owen[:half] - owen[half:]))
 
 
 class Transition(NamedTuple):
