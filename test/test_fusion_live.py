@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from people_detector.detections import Box
 from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
 from wsn_fusion_ros.filter.live import LiveFusion
 from wsn_fusion_ros.params import build_config, load_params_file
@@ -158,3 +159,39 @@ def test_a_late_range_waits_only_for_its_own_tag():
     assert live.add_range("tag_2", RangeMeasurement(103.2, "b", 2.0, 0.01), 103.55)  # applied
     assert live.add_range("tag_1", RangeMeasurement(103.3, "b", 2.0, 0.01), 103.6) == []
     assert live.counts["dropped_late"] == 1  # only the one older than its own tag's newest
+
+
+def test_a_camera_frame_holds_back_only_the_tags_it_updated():
+    """A range stamped before a camera frame is still applied when that frame did not update its
+    tag (a detector's boxes need not cost the other tags their ranges); a frame older than its
+    camera's last one is late."""
+    anchors = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0],
+               "anchors.c": [0.0, 8.0, 2.0], "anchors.d": [4.0, 8.0, 2.0]}
+    camera = {"camera.position": [2.0, -1.0, 1.0], "camera.measurement": "pixel",
+              "camera.orientation": [0.7071068, 0.0, 0.0, -0.7071068],
+              "camera.box_centre_height": 1.0}
+    config = build_config({**anchors, **camera, "tag_ids": ["tag_1", "tag_2"], "start_ranges": 4})
+    cameras = camera_models(config, {})
+    live = LiveFusion(config, cameras, reorder_window=0.0, time_jump=1.0)
+    where = {"tag_1": np.array([2.0, 5.0, 1.0]), "tag_2": np.array([0.5, 1.5, 1.0])}
+    points = {name.split(".")[1]: np.array(p) for name, p in anchors.items()}
+
+    def range_of(tag, stamp, anchor):
+        distance = float(np.linalg.norm(where[tag] - points[anchor]))
+        return live.add_range(tag, RangeMeasurement(stamp, anchor, distance, 0.01), stamp)
+
+    model = cameras["camera_optical"]
+    pixel, lam = model.project(where["tag_1"])
+    box = Box(*model.distort(pixel), 0.4 * 500 * 1.75 / lam, 500 * 1.75 / lam, 0.9)
+    for k in range(3 * SETTLE_MESSAGES):
+        t = 100.0 + 0.1 * k
+        for tag in where:
+            range_of(tag, t, "abcd"[k % 4])
+        live.add_detections(t + 0.05, [], t + 0.05, "camera_optical")
+    assert live.fused["tag_1"].initialised and live.fused["tag_2"].initialised
+    frame = live.add_detections(110.0, [box], 110.0, "camera_optical")
+    assert [o.tag_id for o in frame] == ["tag_1"]  # the box is tag_1's only
+    assert range_of("tag_2", 109.95, "a")  # before the frame, but the frame left tag_2 alone
+    assert range_of("tag_1", 109.95, "a") == []  # the frame moved tag_1 past it
+    assert live.add_detections(109.99, [box], 110.1, "camera_optical") == []  # after a newer frame
+    assert live.counts["dropped_late"] == 2

@@ -34,16 +34,14 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         return []
     first = active[0][1]  # the tags of one fusion share its camera models and settings
     frame = prepare_boxes(boxes, first.cameras[frame_id], first.config.camera)
-    for _, tracker in active:
-        tracker.predict_to(stamp)
-    views = observe_frame_of([tracker for _, tracker in active], frame, frame_id)
+    views = observe_frame_of([tracker for _, tracker in active], frame, frame_id, stamp)
     cost = np.full((len(active), len(boxes)), OUTSIDE_GATE)
     gated: list[set[int]] = []  # per row, the columns inside the tag's gate
     bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
     for row, (_, tracker) in enumerate(active):
         allowed = bindings[row].allowed(tracks.ids) if bindings[row] else None
         distances, columns = tracker.camera_candidates(*views[row], allowed)
-        gate = tracker.camera_gate(views[row][0].dof)
+        gate = tracker.camera_gate(views[row][0].seen.dof)
         inside = (distances <= gate) | (gate <= 0.0)  # a gate <= 0 is off (ekf.passes_gate)
         cost[row, columns[inside]] = distances[inside]
         gated.append(set(columns[inside].tolist()))
@@ -63,8 +61,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
                 tracks, None if column is None else tracks.ids[column]):
             continue
         if column is not None:
-            updates.append((tag, tracker.apply_camera(views[row][0].observation(column),
-                                                      cost[row, column])))
+            updates.append((tag, tracker.apply_camera(views[row][0], column, cost[row, column])))
     for row, (_, tracker) in enumerate(active):
         if row not in assigned:
             tracker.counts["rejected_detections.unassigned"] += 1

@@ -65,7 +65,8 @@ class LiveFusion:
         self.counts: Counter[str] = Counter()
         self._queue: list = []
         self._order = itertools.count()
-        self.last_applied: dict[str, float] = {}  # per tag: the newest stamp applied to it
+        self.last_applied: dict[str, float] = {}  # per tag: the newest stamp that moved its filter
+        self.last_frame: dict[str, float] = {}  # per camera: the stamp of its newest frame applied
         self.last_clock: float | None = None
         # passenger registration of every tag, fused and WSN-only (None without zones)
         self.registration = (Registration(config.registration, config.tag_ids)
@@ -122,7 +123,7 @@ class LiveFusion:
             if kind == RANGE:  # frames older than the filters' state are refused anyway)
                 self._restart_tag(payload[0])
             self.stamps.restart(source, stamp, now)
-        if self._late(stamp, [payload[0]] if kind == RANGE else list(self.fused)):
+        if self._late(stamp, kind, payload):
             self.counts["dropped_late"] += 1
             return []
         heapq.heappush(self._queue, (stamp, kind, next(self._order), arrival, payload))
@@ -138,7 +139,7 @@ class LiveFusion:
         self.stamps.reset()
         if self.registration:
             self.registration.reset()
-        self.last_applied, self.last_clock = {}, None
+        self.last_applied, self.last_frame, self.last_clock = {}, {}, None
 
     def _restart_tag(self, tag_id: str) -> None:
         """Forget one tag's filters and queued ranges (its range source jumped)."""
@@ -151,10 +152,15 @@ class LiveFusion:
         if self.registration:
             self.registration.lost(tag_id)
 
-    def _late(self, stamp: float, tags: Sequence[str]) -> bool:
-        """Older than what was applied to every tag it is for: a range only waits for its own
-        tag's measurements, not for other tags' (each tracker refuses what is older than its state)."""
-        return all(stamp < self.last_applied.get(tag, -math.inf) for tag in tags)
+    def _late(self, stamp: float, kind: int, payload: object) -> bool:
+        """Older than what moved every filter it is for: a range only waits for its own tag's
+        measurements, not for other tags', nor for camera frames that did not update its tag; a
+        frame is late after a newer frame of its camera too (each tracker refuses what is older
+        than its state)."""
+        if kind == RANGE:
+            return stamp < self.last_applied.get(payload[0], -math.inf)
+        return stamp < self.last_frame.get(payload[0], -math.inf) or all(
+            stamp < self.last_applied.get(tag, -math.inf) for tag in self.fused)
 
     def _apply(self, stamp: float, kind: int, payload: object) -> list[Output]:
         outputs = self._apply_measurement(stamp, kind, payload)
@@ -166,17 +172,17 @@ class LiveFusion:
         return outputs
 
     def _apply_measurement(self, stamp: float, kind: int, payload: object) -> list[Output]:
-        for tag in [payload[0]] if kind == RANGE else self.fused:
-            self.last_applied[tag] = max(stamp, self.last_applied.get(tag, -math.inf))
         outputs = []
         if kind == RANGE:
             tag_id, m = payload
+            self._moved([tag_id], stamp)
             for name, trackers in (("wsn", self.wsn), ("fused", self.fused)):  # the twin first
                 estimate = trackers[tag_id].add_range(m)
                 if estimate is not None:
                     outputs.append(Output(tag_id, name, estimate))
             return outputs
         frame_id, boxes = payload
+        self.last_frame[frame_id] = stamp
         box_tracker = self.box_trackers.get(frame_id)
         tracks = box_tracker.update(stamp, boxes) if box_tracker else None
         if len(self.fused) > 1 and self.config.mode == "sequential":
@@ -184,7 +190,16 @@ class LiveFusion:
         else:
             updates = [(tag_id, tracker.add_detections(stamp, boxes, frame_id, tracks))
                        for tag_id, tracker in self.fused.items()]
-        return [Output(tag_id, "fused", e) for tag_id, e in updates if e is not None]
+        outputs = [Output(tag_id, "fused", e) for tag_id, e in updates if e is not None]
+        # a frame moves the filters it updated; in paper mode every one (its boxes wait for
+        # each tag's next range cycle)
+        self._moved(list(self.fused) if self.config.mode == "paper" else
+                    [o.tag_id for o in outputs], stamp)
+        return outputs
+
+    def _moved(self, tags: Sequence[str], stamp: float) -> None:
+        for tag in tags:
+            self.last_applied[tag] = max(stamp, self.last_applied.get(tag, -math.inf))
 
 
 def _pop(queue: list) -> tuple[float, int, object]:

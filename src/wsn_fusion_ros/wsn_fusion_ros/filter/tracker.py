@@ -52,12 +52,13 @@ class Estimate(NamedTuple):
     camera_frame: str | None = None
 
 
-class TwinView(NamedTuple):
-    """A camera frame as a fused tracker's radio twin sees it: its observations of the boxes
-    from its prediction, and the predicted covariance."""
+class CameraView(NamedTuple):
+    """A camera frame as a filter sees it: its observations of the boxes from its prediction to
+    the frame's stamp, and that prediction (not taken on by the filter: a frame that gives it no
+    update leaves it where it was, free to take ranges stamped before the frame)."""
 
     seen: BoxObservations
-    P: np.ndarray
+    prior: Estimate
 
 
 class RangeWindow:
@@ -179,16 +180,15 @@ class TagTracker:
         if self.config.mode == "paper":
             self.pending_boxes = (frame_id, list(boxes))
             return None
-        self.predict_to(stamp)
         binding = self.binding(frame_id, tracks)
         allowed = binding.allowed(tracks.ids) if binding else None
         frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
-        (seen, twin), = observe_frame_of([self], frame, frame_id)
-        chosen = self._unambiguous_best(seen, *self.camera_candidates(seen, twin, allowed))
+        (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
+        chosen = self._unambiguous_best(view.seen, *self.camera_candidates(view, twin, allowed))
         if binding is not None and not binding.observe(
                 tracks, None if chosen is None else tracks.ids[chosen[1]]):
             return None
-        return None if chosen is None else self.apply_camera(seen.observation(chosen[1]), chosen[0])
+        return None if chosen is None else self.apply_camera(view, chosen[1], chosen[0])
 
     def binding(self, frame_id: str, tracks: FrameTracks | None) -> TrackBinding | None:
         """The tag's image-track binding for a camera (None without tracks or when disabled)."""
@@ -234,13 +234,13 @@ class TagTracker:
             return False
         return True
 
-    def camera_candidates(self, seen: BoxObservations, twin: TwinView | None,
+    def camera_candidates(self, view: CameraView, twin: CameraView | None,
                           allowed: Sequence[bool] | None = None
                           ) -> tuple[np.ndarray, np.ndarray]:
         """(squared Mahalanobis distances, box indices) of the usable boxes of a camera frame (of
-        the `allowed` ones, if given) as this filter has `seen` it (observe_frame_of); with its
-        radio `twin`'s view of the frame, only the boxes that pass the camera gate around the
-        twin too."""
+        the `allowed` ones, if given) in this filter's `view` of it (observe_frame_of); with its
+        radio `twin`'s view, only the boxes that pass the camera gate around the twin too."""
+        seen = view.seen
         considered = seen.problems if allowed is None else seen.problems[np.asarray(allowed, bool)]
         for problem, count in enumerate(np.bincount(considered, minlength=len(PROBLEMS))):
             if problem != USABLE and count:
@@ -250,24 +250,27 @@ class TagTracker:
             usable &= np.asarray(allowed, dtype=bool)
         indices = np.flatnonzero(usable)
         if twin is not None and len(indices):
-            agree = integrity.boxes_agree_with_radio(twin.seen, indices, twin.P,
+            agree = integrity.boxes_agree_with_radio(twin.seen, indices, twin.prior.P,
                                                      self.config.gate_camera_chi2)
             self.counts["rejected_detections.radio_disagrees"] += int(len(agree) - agree.sum())
             indices = indices[agree]
         if not len(indices):
             return np.zeros(0), indices
-        return seen.distances_squared(self.P, indices), indices
+        return seen.distances_squared(view.prior.P, indices), indices
 
     def camera_gate(self, dof: int) -> float:
         """Chi-square gate for a camera measurement's degrees of freedom (same tail probability)."""
         return ekf.gate_for_dof(self.config.gate_camera_chi2, dof)
 
-    def apply_camera(self, observation: CameraObservation, distance_squared: float
+    def apply_camera(self, view: CameraView, index: int, distance_squared: float
                      ) -> Estimate | None:
-        """Gate and fuse one camera observation (sequential mode)."""
+        """Gate and fuse box `index` of a camera frame seen in `view` (sequential mode): the
+        filter takes on the view's prediction and updates it."""
+        observation = view.seen.observation(index)
         if not ekf.passes_gate(distance_squared, self.camera_gate(observation.dof)):
             self.counts["rejected_detections.gated"] += 1
             return None
+        self.x, self.P, self.stamp = view.prior.x, view.prior.P, view.prior.stamp
         if observation.dof == 1:
             self.x, self.P = ekf.update_scalar(self.x, self.P, float(observation.innovation[0]),
                                                observation.H[0], float(observation.R[0, 0]))
@@ -355,14 +358,6 @@ class TagTracker:
         self.counts["starts"] += 1
         return self._estimate()
 
-    def predict_to(self, stamp: float) -> None:
-        """Predict the state to `stamp` (no-op for a stamp not after the current one)."""
-        dt = stamp - self.stamp
-        if dt > 0.0:
-            self.x, self.P = motion.predict(self.x, self.P, dt, self.config.process_noise_q,
-                                            self.errors.decay, self.errors.noise)
-            self.stamp = stamp
-
     def _sequential_range(self, m: RangeMeasurement) -> Estimate | None:
         """One range at its stamp, gated; a fused filter with a radio twin takes the twin's
         verdict instead, so a camera-confident state cannot refuse the ranges that contradict it."""
@@ -415,12 +410,11 @@ class TagTracker:
         and, if found, the object (Eq. 20-21), whose measurement needs the prediction first."""
         observation = None
         if self.pending_boxes:
-            self.predict_to(stamp)
             frame_id, boxes = self.pending_boxes
             frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
-            (seen, twin), = observe_frame_of([self], frame, frame_id)
-            chosen = self._unambiguous_best(seen, *self.camera_candidates(seen, twin))
-            observation = None if chosen is None else seen.observation(chosen[1])
+            (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
+            chosen = self._unambiguous_best(view.seen, *self.camera_candidates(view, twin))
+            observation = None if chosen is None else view.seen.observation(chosen[1])
             self.pending_boxes = None
         if observation is None:
             camera = NO_CAMERA_ROWS
@@ -441,24 +435,26 @@ class TagTracker:
         return Estimate(self.stamp, self.x, self.P, True, observation.box, observation.camera_frame)
 
 
-def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id: str
-                     ) -> list[tuple[BoxObservations, TwinView | None]]:
-    """A camera frame as each (started) fused tracker sees it from its state and as its radio
-    twin sees it from the twin's prediction (None without a started twin), all at once; the
-    trackers of one fusion share its camera models and settings."""
+def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id: str,
+                     stamp: float) -> list[tuple[CameraView, CameraView | None]]:
+    """A camera frame (at `stamp`) as each started fused tracker sees it from its prediction,
+    and as its radio twin sees it (None without a started twin), all at once; the trackers of
+    one fusion share its camera models and settings."""
     first = trackers[0]
     camera, settings, height = first.cameras[frame_id], first.config.camera, first.config.tag_height
-    seen = observe_frame(frame, np.stack([t.x for t in trackers]), camera, settings, height,
-                         frame_id)
-    twins = {k: t.radio.predicted(t.stamp) for k, t in enumerate(trackers)
-             if t.radio is not None and t.radio.initialised}
-    views: list[TwinView | None] = [None] * len(trackers)
-    if twins:
-        observed = observe_frame(frame, np.stack([e.x for e in twins.values()]), camera, settings,
-                                 height, frame_id)
-        for (k, estimate), twin_seen in zip(twins.items(), observed):
-            views[k] = TwinView(twin_seen, estimate.P)
-    return list(zip(seen, views))
+
+    def views(priors: list[Estimate]) -> list[CameraView]:
+        seen = observe_frame(frame, np.stack([e.x for e in priors]), camera, settings, height,
+                             frame_id)
+        return [CameraView(s, e) for s, e in zip(seen, priors)]
+
+    fused = views([t.predicted(stamp) for t in trackers])
+    guarded = [k for k, t in enumerate(trackers) if t.radio is not None and t.radio.initialised]
+    twins: list[CameraView | None] = [None] * len(trackers)
+    if guarded:
+        for k, view in zip(guarded, views([trackers[k].radio.predicted(stamp) for k in guarded])):
+            twins[k] = view
+    return list(zip(fused, twins))
 
 
 NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0)))
