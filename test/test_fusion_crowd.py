@@ -192,3 +192,13 @@ def test_crowd_bag_fused_no_worse_than_radio_and_scored_by_identity(tmp_path):
     assert result["right_box_fraction"] >= 0.95
     assert result["counts"]["by_reason"].get("rejected_ranges.gated", 0) == 0  # the twin gates
     assert "integrity_resets" in result["counts"]
+
+
+def test_no_box_is_taken_once_the_tags_ranges_have_stopped():
+    """A person who has left the radio's reach: the twin's covariance grows without ranges, so
+    its gate would let far boxes pass; after integrity_radio_silence s none is used."""
+    config, twin, fused = twins()
+    camera = fused.cameras["camera_optical"]
+    assert fused.add_detections(10.5, [person_box(camera, 2.0, 5.0)], "camera_optical")
+    assert fused.add_detections(11.5, [person_box(camera, 2.0, 5.0)], "camera_optical") is None
+    assert fused.counts["rejected_detections.radio_silent"] == 1
