@@ -189,9 +189,10 @@ def test_a_camera_frame_holds_back_only_the_tags_it_updated():
             range_of(tag, t, "abcd"[k % 4])
         live.add_detections(t + 0.05, [], t + 0.05, "camera_optical")
     assert live.fused["tag_1"].initialised and live.fused["tag_2"].initialised
-    frame = live.add_detections(110.0, [box], 110.0, "camera_optical")
+    t = 100.0 + 0.1 * 3 * SETTLE_MESSAGES  # just after the last ranges and frames
+    frame = live.add_detections(t, [box], t, "camera_optical")
     assert [o.tag_id for o in frame] == ["tag_1"]  # the box is tag_1's only
-    assert range_of("tag_2", 109.95, "a")  # before the frame, but the frame left tag_2 alone
-    assert range_of("tag_1", 109.95, "a") == []  # the frame moved tag_1 past it
-    assert live.add_detections(109.99, [box], 110.1, "camera_optical") == []  # after a newer frame
+    assert range_of("tag_2", t - 0.02, "a")  # before the frame, but the frame left tag_2 alone
+    assert range_of("tag_1", t - 0.02, "a") == []  # the frame moved tag_1 past it
+    assert live.add_detections(t - 0.01, [box], t, "camera_optical") == []  # after a newer frame
     assert live.counts["dropped_late"] == 2
