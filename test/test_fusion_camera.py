@@ -6,7 +6,8 @@ import pytest
 
 from people_detector.detections import Box
 from wsn_fusion_ros.filter.camera import CameraModel, look_at_orientation
-from wsn_fusion_ros.filter.camera_measurement import PROBLEMS, observe_box, observe_frame, prepare_boxes
+from wsn_fusion_ros.filter.camera_measurement import (PROBLEMS, observe_box, observe_frame,
+                                                      prepare_boxes)
 from wsn_fusion_ros.params import CameraConfig
 
 K = [500.0, 0, 320.0, 0, 510.0, 240.0, 0, 0, 1]

@@ -1,5 +1,6 @@
 """The camera may only help: the fused filter kept honest by its radio-only twin, in crowds."""
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ from wsn_fusion_ros.evaluation import camera_models
 from wsn_fusion_ros.filter.image_tracks import BoxTracker, FrameTracks, TrackBinding, shifts
 from wsn_fusion_ros.filter.camera_measurement import observe_box
 from wsn_fusion_ros.params import ParamError, build_config
+from wsn_fusion_ros.filter.live import LiveFusion
 from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -202,3 +204,49 @@ def test_no_box_is_taken_once_the_tags_ranges_have_stopped():
     assert fused.add_detections(10.5, [person_box(camera, 2.0, 5.0)], "camera_optical")
     assert fused.add_detections(11.5, [person_box(camera, 2.0, 5.0)], "camera_optical") is None
     assert fused.counts["rejected_detections.radio_silent"] == 1
+
+
+def _swap_walk(settings: dict, seed: int) -> tuple[float, float, float]:
+    """Two people walk side by side away from the camera and swap sides, the tagged one passing
+    behind the other (hidden from 3 to 5 s); returns the fused track's mean distance, from 6 s
+    on, to the tagged and to the other person, and the WSN-only twin's to the tagged, m."""
+    config = build_config({**ANCHORS, **CAMERA, "tag_ids": ["tag"], "range_sigma": 0.3,
+                           **settings})
+    cameras = camera_models(config, {})
+    camera = cameras["camera_optical"]
+    live = LiveFusion(config, cameras, reorder_window=0.0, time_jump=math.inf)
+    anchors = {name.split(".")[1]: np.array(p) for name, p in ANCHORS.items()}
+    rng = np.random.default_rng(seed)
+    distances = []
+    for k in range(100):
+        t = 0.1 * k
+        s = float(np.clip((t - 3.0) / 2.0, 0.0, 1.0))  # 0 -> 1 while they swap
+        y = 3.0 + 0.4 * t
+        tagged = np.array([2.0 - 0.45 * np.cos(np.pi * s), y + 0.5 * np.sin(np.pi * s), 1.0])
+        other = np.array([2.0 + 0.45 * np.cos(np.pi * s), y, 1.0])
+        for j, (name, anchor) in enumerate(anchors.items()):
+            stamp = 100.0 + t + 0.025 * j
+            distance = float(np.linalg.norm(tagged - anchor) + rng.normal(0.0, 0.3))
+            live.add_range("tag", RangeMeasurement(stamp, name, distance, 0.09), stamp)
+        seen = [other] if 3.0 <= t <= 5.0 else [other, tagged]
+        boxes = [person_box(camera, person[0], person[1]) for person in seen]
+        boxes = [dataclasses.replace(b, u=b.u + rng.normal(0, 3), v=b.v + rng.normal(0, 3))
+                 for b in boxes]  # pixel noise
+        live.add_detections(100.0 + t + 0.09, boxes, 100.0 + t + 0.09, "camera_optical")
+        fused, twin = live.fused["tag"].x, live.wsn["tag"].x
+        if t >= 6.0:
+            distances.append([np.hypot(*(fused[[0, 2]] - tagged[:2])),
+                              np.hypot(*(fused[[0, 2]] - other[:2])),
+                              np.hypot(*(twin[[0, 2]] - tagged[:2]))])
+    return tuple(np.mean(distances, axis=0))
+
+
+def test_two_people_swapping_sides_the_track_does_not_follow_the_untagged_one():
+    """Association over time (image tracks, camera.track_confirm_frames) keeps the fused track on
+    the tagged person through a swap; the per-frame nearest box (the default) is led onto the
+    other person on some seeds, which is what makes this test able to fail."""
+    nearest = [_swap_walk({}, seed) for seed in range(1, 6)]
+    assert any(to_other < to_tagged for to_tagged, to_other, _ in nearest)
+    for seed in range(1, 6):
+        to_tagged, to_other, wsn = _swap_walk({"camera.track_confirm_frames": 5}, seed)
+        assert to_tagged < to_other and to_tagged <= 1.2 * wsn + 0.05

@@ -112,11 +112,13 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, camera: CameraModel,
     problems[:, frame.scores < config.min_score] = LOW_SCORE
     H = np.zeros((count, dof, size))
     if config.measurement == "pixel":
-        body = np.column_stack([states[:, 0], states[:, 2], np.full(count, config.box_centre_height)])
+        body = np.column_stack([states[:, 0], states[:, 2],
+                                np.full(count, config.box_centre_height)])
         predicted, _ = camera.project(body)
         J = camera.projection_jacobian(body)[:, :, :2]
         H[:, :, POSITION_COLUMNS] = J
-        R = np.eye(2) * config.sigma_pixels**2 + J @ J.transpose(0, 2, 1) * config.sigma_tag_offset**2
+        offset = J @ J.transpose(0, 2, 1) * config.sigma_tag_offset**2
+        R = np.eye(2) * config.sigma_pixels**2 + offset
         innovations = frame.pixels[None, :, :] - predicted[:, None, :]
     else:
         points = camera.back_project(frame.pixels[None, :, :], depth[:, None, None])
