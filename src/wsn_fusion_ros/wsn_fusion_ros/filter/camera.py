@@ -90,9 +90,10 @@ class CameraModel:
         pixel = homogeneous[..., :2] / lam[..., None]
         return (pixel, float(lam)) if points.ndim == 1 else (pixel, lam)
 
-    def back_project(self, pixel: Sequence[float] | np.ndarray, lam: float) -> np.ndarray:
-        """Eq. 17-18: the world point seen at `pixel` (u, v), or the points of pixels (n, 2), with
-        homogeneous scale `lam`.
+    def back_project(self, pixel: Sequence[float] | np.ndarray, lam: float | np.ndarray
+                     ) -> np.ndarray:
+        """Eq. 17-18: the world point seen at `pixel` (u, v), or the points of pixels (..., 2),
+        with homogeneous scale `lam` (or scales (..., 1) broadcasting with the pixels).
 
         Solves (A R) p_W = lambda p_C - A t by the normal equation of Eq. 18.
         """

@@ -528,5 +528,3 @@ def compile_kernels() -> None:
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
     ekf.update(x, P, *camera_rows)
     ekf.mahalanobis_squared(camera_rows[0][None, :], ekf.innovation_covariance(P, *camera_rows[1:]))
-    camera = CameraModel.from_pose(np.eye(3), np.zeros(5), np.zeros(3), (0.0, 0.0, 0.0, 1.0))
-    camera.project(np.ones(3))
