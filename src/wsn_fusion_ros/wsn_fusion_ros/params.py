@@ -190,6 +190,14 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "the door) needs first_evidence, not evidence", _non_negative),
     ParamSpec("registration.gap_s", float, 1.0, "s: an update this long after the tag's previous "
               "one starts its path afresh (no door crossing is seen across the gap)", _positive),
+    ParamSpec("registration.standing_alarm", float, 5.0, "nats: the test of a tag standing "
+              "still (log-likelihood ratio of its ranges, moving filter against zero-velocity "
+              "fit, CUSUM) says moving above this; while it stands, P(inside) is the fit's "
+              "(sequential mode; 0: off)", _non_negative),
+    ParamSpec("registration.standing_walk", float, 0.005, "m^2/s: random walk of the position "
+              "of a tag standing still (shifting from foot to foot)", _positive),
+    ParamSpec("registration.standing_min_s", float, 3.0, "s the zero-velocity fit must run "
+              "without an alarm before its estimate is used", _non_negative),
 )
 NODE_SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "

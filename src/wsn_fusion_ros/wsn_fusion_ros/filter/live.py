@@ -13,7 +13,9 @@ robot_localization's reset_on_time_jump. When one source's clock has stepped (a 
 wall time, a device reset) that source's offset is learned anew and, for a tag's ranges, that
 tag's filters start again.
 With registration zones every applied estimate also feeds the tag's registrar (module
-`registration`, fused and WSN-only alike); `registration.take()` hands out the transitions.
+`registration`, fused and WSN-only alike); `registration.take()` hands out the transitions. In
+sequential mode each range the WSN-only filter applied also feeds the tag's zero-velocity fit
+(module `standing`); while it holds, both registrars take their P(inside) from it.
 """
 from __future__ import annotations
 
@@ -24,6 +26,8 @@ import math
 from collections import Counter
 from typing import NamedTuple, Sequence
 
+import numpy as np
+
 from people_detector.detections import Box
 
 from .association import assign_detections
@@ -32,6 +36,7 @@ from .image_tracks import BoxTracker
 from .motion import position, position_covariance
 from ..params import FusionConfig
 from .registration import Registration
+from .standing import StandingFit
 from .stamps import FUTURE, JUMPED, STALE, UNSETTLED, StampPolicy
 from .tracker import Estimate, RangeMeasurement, TagTracker
 
@@ -70,6 +75,19 @@ class LiveFusion:
         # passenger registration of every tag, fused and WSN-only (None without zones)
         self.registration = (Registration(config.registration, config.tag_ids)
                              if config.registration else None)
+        fits = {tag: self._standing_fit() for tag in config.tag_ids}
+        self.standing = {tag: fit for tag, fit in fits.items() if fit is not None}
+
+    def _standing_fit(self) -> StandingFit | None:
+        """A tag's zero-velocity fit (None: off, or paper mode, which has no innovations)."""
+        cfg, reg = self.config, self.config.registration
+        if reg is None or reg.standing_alarm <= 0.0 or cfg.mode != "sequential":
+            return None
+        errors = cfg.range_errors
+        return StandingFit(cfg.anchors, cfg.tag_height, reg.standing_walk, reg.standing_alarm,
+                           reg.standing_min_s, errors.correlated_sigma if errors else 0.0,
+                           errors.correlated_time if errors else 1.0,
+                           errors.excess_huber_k if errors else 0.0, cfg.gate_range_chi2)
 
     def range_errors(self) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
         """What each tag's filters learned about its ranges (TagTracker.range_errors):
@@ -138,6 +156,8 @@ class LiveFusion:
         self.stamps.reset()
         if self.registration:
             self.registration.reset()
+        for fit in self.standing.values():
+            fit.reset()
         self.last_applied, self.last_clock = {}, None
 
     def _restart_tag(self, tag_id: str) -> None:
@@ -150,6 +170,8 @@ class LiveFusion:
         self.last_applied.pop(tag_id, None)
         if self.registration:
             self.registration.lost(tag_id)
+        if tag_id in self.standing:
+            self.standing[tag_id].reset()
 
     def _late(self, stamp: float, tags: Sequence[str]) -> bool:
         """Older than what was applied to every tag it is for: a range only waits for its own
@@ -161,9 +183,24 @@ class LiveFusion:
         if self.registration:
             for output in outputs:
                 e = output.estimate
-                self.registration.observe(output.tag_id, output.filter, e.stamp, position(e.x),
-                                          position_covariance(e.P))
+                mean, cov = position(e.x), position_covariance(e.P)
+                fit = self.standing.get(output.tag_id)
+                if fit is not None and output.filter == "wsn":  # the twin applied a range
+                    self._fit_range(fit, output.tag_id, payload[1], mean, cov)
+                self.registration.observe(output.tag_id, output.filter, e.stamp, mean, cov,
+                                          fit.estimate(e.stamp) if fit is not None else None)
         return outputs
+
+    def _fit_range(self, fit: StandingFit, tag_id: str, m: RangeMeasurement, mean: np.ndarray,
+                   cov: np.ndarray) -> None:
+        """Feed a range the WSN-only filter applied to the tag's zero-velocity fit, with that
+        filter's range model (bias, variance) and innovation."""
+        twin = self.wsn[tag_id]
+        bias, bias_sigma = twin.bias(m.anchor_id)
+        applied = twin.last_innovation  # None: the filter has just (re)started
+        moving = None if applied is None else (applied[0], applied[1] + applied[2])
+        variance = (0.0 if applied is None else applied[2]) + bias_sigma**2
+        fit.add_range(m.stamp, m.anchor_id, m.distance - bias, variance, moving, mean, cov)
 
     def _apply_measurement(self, stamp: float, kind: int, payload: object) -> list[Output]:
         for tag in [payload[0]] if kind == RANGE else self.fused:

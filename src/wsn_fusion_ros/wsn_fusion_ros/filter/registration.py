@@ -20,7 +20,10 @@ was already at the door (its mean 2-4 s before within `approach_m` of the crossi
 standing there, whose estimate wanders through the opening) needs `first_evidence`. So do the
 first determination and any after a gap of `gap_s` without updates: there is no door crossing to
 go by. A fused estimate while the tag's WSN-only twin has had no update for `gap_s` (no ranges:
-predict-only, or camera boxes alone) is no evidence: the state is unknown then. States:
+predict-only, or camera boxes alone) is no evidence: the state is unknown then. While the tag
+stands still (module `standing`: a zero-velocity fit of its ranges that the moving filter's
+innovations have not refuted for `standing_min_s`), P(inside) is that fit's, whose covariance
+shrinks with the ranges averaged; the door test still follows the filter's mean. States:
 `unknown` until the track has started (and while it is predict-only), `inside`, `outside`. Each
 change is a `Transition`: `boarded` (into inside), `alighted` (inside to outside) or `outside`
 (the first determination of a tag that was never inside: a state, not an event), stamped with
@@ -62,6 +65,9 @@ class RegistrationConfig:
     door_margin: float = 0.1
     door_lines: tuple[np.ndarray, ...] = ()
     approach_m: float = 1.0
+    standing_walk: float = 0.005
+    standing_alarm: float = 5.0
+    standing_min_s: float = 3.0
 
     @property
     def interior_polygons(self) -> list[np.ndarray]:
@@ -101,7 +107,9 @@ def registration_config(flat: Mapping[str, Any], values: Mapping[str, Any]
                               values["registration.max_log_odds"],
                               values["registration.gap_s"], values["registration.door_margin"],
                               _door_lines(zones, interior, values["registration.doors"]),
-                              values["registration.approach_m"])
+                              values["registration.approach_m"], values["registration.standing_walk"],
+                              values["registration.standing_alarm"],
+                              values["registration.standing_min_s"])
 
 
 def _door_lines(zones: dict[str, np.ndarray], interior: tuple[str, ...], doors: Sequence[Any]
@@ -467,17 +475,21 @@ class Registration:
         self._ranged: dict[str, float] = {}  # tag -> stamp of its WSN-only twin's last update
 
     def observe(self, tag_id: str, filter_name: str, stamp: float, mean: Sequence[float],
-                cov: np.ndarray) -> Transition | None:
-        """One estimate (position mean, m, and 2x2 covariance, m^2) of a tag's filter. The
-        WSN-only twin updates on ranges only: a fused estimate with the twin silent for gap_s
-        (camera boxes alone) does not count, and the fused state is unknown meanwhile."""
+                cov: np.ndarray, standing: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> Transition | None:
+        """One estimate (position mean, m, and 2x2 covariance, m^2) of a tag's filter, and the
+        tag's standing estimate (module standing; mean, covariance) while it stands still:
+        then P(inside) is the standing estimate's, the door test still follows the filter's
+        mean. The WSN-only twin updates on ranges only: a fused estimate with the twin silent
+        for gap_s (camera boxes alone) does not count, and the fused state is unknown
+        meanwhile."""
         registrar = self.registrars[(tag_id, filter_name)]
         if filter_name == "wsn":
             self._ranged[tag_id] = stamp
         elif stamp - self._ranged.get(tag_id, -math.inf) > self.config.gap_s:
             registrar.lost()
             return None
-        p = inside_probability(mean, cov, self._polygons)
+        p = inside_probability(*(standing or (mean, cov)), self._polygons)
         transition = registrar.update(stamp, p, mean)
         if transition is not None:
             self.transitions.append(transition)

@@ -120,6 +120,9 @@ class TagTracker:
         self.pending_boxes: tuple[str, list[Box]] | None = None
         self.consecutive_rejections = 0
         self.range_verdict = "none"  # of the last range: rejected, buffered, accepted or gated
+        # of the last range applied in sequential mode: innovation (m), h P h^T (m^2) before the
+        # update and the range's variance (m^2); None after a (re)start
+        self.last_innovation: tuple[float, float, float] | None = None
         self.camera_held_until = -math.inf
         self.bindings: dict[str, TrackBinding] = {}
 
@@ -369,17 +372,18 @@ class TagTracker:
         if self.radio is not None:  # the range less the twin's bias, and its uncertainty
             bias, bias_sigma = self.radio.bias(m.anchor_id)
             distance, bias_variance = distance - bias, bias_sigma**2
+        variance = self._variance(m) + bias_variance
         self.x, self.P, accepted, innovation, hph = _range_step(
             self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.errors.decay,
             self.errors.noise, self.anchors[m.anchor_id], self.errors.columns[m.anchor_id],
-            distance, self._variance(m) + bias_variance, cfg.tag_height, gate,
-            self.huber_k)
+            distance, variance, cfg.tag_height, gate, self.huber_k)
         self.stamp = m.stamp
         if not accepted:
             self.counts["rejected_ranges.gated"] += 1
             self.range_verdict = "gated"
             return self._after_rejection()
         self.noise.learn(m.anchor_id, self._given_variance(m), innovation, hph + bias_variance)
+        self.last_innovation = (innovation, hph, variance)
         self.consecutive_rejections = 0
         return self._estimate()
 
