@@ -107,7 +107,8 @@ def registration_config(flat: Mapping[str, Any], values: Mapping[str, Any]
                               values["registration.max_log_odds"],
                               values["registration.gap_s"], values["registration.door_margin"],
                               _door_lines(zones, interior, values["registration.doors"]),
-                              values["registration.approach_m"], values["registration.standing_walk"],
+                              values["registration.approach_m"],
+                              values["registration.standing_walk"],
                               values["registration.standing_alarm"],
                               values["registration.standing_min_s"])
 
