@@ -199,11 +199,13 @@ def test_crowd_bag_fused_no_worse_than_radio_and_scored_by_identity(tmp_path):
 def test_no_box_is_taken_once_the_tags_ranges_have_stopped():
     """A person who has left the radio's reach: the twin's covariance grows without ranges, so
     its gate would let far boxes pass; after integrity_radio_silence s none is used."""
-    config, twin, fused = twins()
+    config, twin, fused = twins(integrity_radio_silence=1.0)
     camera = fused.cameras["camera_optical"]
     assert fused.add_detections(10.5, [person_box(camera, 2.0, 5.0)], "camera_optical")
     assert fused.add_detections(11.5, [person_box(camera, 2.0, 5.0)], "camera_optical") is None
     assert fused.counts["rejected_detections.radio_silent"] == 1
+    _, _, unguarded = twins()  # the default: 0, never refused
+    assert unguarded.add_detections(11.5, [person_box(camera, 2.0, 5.0)], "camera_optical")
 
 
 def _swap_walk(settings: dict, seed: int) -> tuple[float, float, float]:

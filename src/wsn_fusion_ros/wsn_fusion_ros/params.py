@@ -98,9 +98,9 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "gated by the twin (0 disables these guards)", _non_negative),
     ParamSpec("integrity_holdoff", float, 2.0, "seconds the camera is ignored after the fused "
               "filter was reset to its radio-only twin", _non_negative),
-    ParamSpec("integrity_radio_silence", float, 1.0, "seconds (stamp time) after a tag's last "
+    ParamSpec("integrity_radio_silence", float, 0.0, "seconds (stamp time) after a tag's last "
               "range from which its camera boxes are refused: with the radio-only twin silent "
-              "nothing vouches for a box", _positive),
+              "nothing vouches for a box (0: never refused)", _non_negative),
     ParamSpec("reset_after_rejections", int, 30, "consecutive gated ranges that re-start the filter "
               "by multilateration (0 never)", _non_negative),
     # range errors (module filter.range_errors; sequential mode): learned online per anchor
@@ -293,7 +293,7 @@ class FusionConfig:
     camera: CameraConfig | None
     integrity_chi2: float = 20.0
     integrity_holdoff: float = 2.0
-    integrity_radio_silence: float = 1.0
+    integrity_radio_silence: float = 0.0
     cameras: tuple[CameraSpec, ...] = ()
     max_range_margin: float = 10.0
     max_future_s: float = 1.0

@@ -235,8 +235,9 @@ class TagTracker:
         if stamp < self.camera_held_until:
             self.counts["rejected_detections.integrity_holdoff"] += 1
             return False
-        if (self.radio is not None and self.radio.initialised
-                and stamp - self.radio.stamp > self.config.integrity_radio_silence):
+        silence = self.config.integrity_radio_silence
+        if (silence > 0.0 and self.radio is not None and self.radio.initialised
+                and stamp - self.radio.stamp > silence):
             self.counts["rejected_detections.radio_silent"] += 1  # the tag has left, or its
             return False  # radio failed: the twin's grown covariance would let any box pass
         return True
