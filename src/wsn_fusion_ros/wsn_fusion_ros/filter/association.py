@@ -42,7 +42,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         allowed = bindings[row].allowed(tracks.ids) if bindings[row] else None
         distances, columns = tracker.camera_candidates(*views[row], allowed)
         gate = tracker.camera_gate(views[row][0].seen.dof)
-        inside = (distances <= gate) | (gate <= 0.0)  # a gate <= 0 is off (ekf.passes_gate)
+        inside = ekf.passes_gate(distances, gate)
         cost[row, columns[inside]] = distances[inside]
         gated.append(set(columns[inside].tolist()))
     pairs = dict((r, c) for r, c in zip(*linear_sum_assignment(cost)) if c in gated[r])

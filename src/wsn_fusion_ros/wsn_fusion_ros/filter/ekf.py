@@ -92,9 +92,10 @@ def joseph_scalar(x, P, innovation, h, r, gate):  # pragma: no cover  (compiled 
     return x + K * innovation, P_new, True
 
 
-def passes_gate(distance_squared: float, threshold: float) -> bool:
-    """Chi-square gate on a squared Mahalanobis distance; a threshold <= 0 disables gating."""
-    return threshold <= 0.0 or distance_squared <= threshold
+def passes_gate(distance_squared: float | np.ndarray, threshold: float) -> bool | np.ndarray:
+    """Chi-square gate on a squared Mahalanobis distance, or on each of an array of them; a
+    threshold <= 0 disables gating."""
+    return np.logical_or(threshold <= 0.0, np.asarray(distance_squared) <= threshold)
 
 
 @lru_cache(maxsize=64)  # scipy's chi2 ppf/cdf cost more than the update they gate

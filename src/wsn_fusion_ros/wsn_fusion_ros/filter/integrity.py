@@ -41,8 +41,7 @@ def boxes_agree_with_radio(twin_seen: BoxObservations, indices: np.ndarray, twin
     agree = np.zeros(len(indices), dtype=bool)
     if usable.any():
         d2 = twin_seen.distances_squared(twin_P, indices[usable])
-        gate = ekf.gate_for_dof(gate_1dof, twin_seen.dof)
-        agree[usable] = gate <= 0.0 or d2 <= gate
+        agree[usable] = ekf.passes_gate(d2, ekf.gate_for_dof(gate_1dof, twin_seen.dof))
     return agree
 
 

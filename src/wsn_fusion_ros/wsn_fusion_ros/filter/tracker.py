@@ -211,8 +211,7 @@ class TagTracker:
             return None
         order = np.argsort(distances, kind="stable")
         best, rivals = distances[order[0]], distances[order[1:]]
-        gate = self.camera_gate(seen.dof)
-        rivals = [float(d2) for d2 in rivals if ekf.passes_gate(d2, gate)]
+        rivals = rivals[ekf.passes_gate(rivals, self.camera_gate(seen.dof))]
         if integrity.ambiguous(best, rivals, self.config.camera.ambiguity_chi2):
             self.counts["rejected_detections.ambiguous"] += 1
             return None
@@ -249,14 +248,13 @@ class TagTracker:
         the `allowed` ones, if given) in this filter's `view` of it (observe_frame_of); with its
         radio `twin`'s view, only the boxes that pass the camera gate around the twin too."""
         seen = view.seen
-        considered = seen.problems if allowed is None else seen.problems[np.asarray(allowed, bool)]
-        for problem, count in enumerate(np.bincount(considered, minlength=len(PROBLEMS))):
+        offered = (np.ones(len(seen.problems), dtype=bool) if allowed is None
+                   else np.asarray(allowed, dtype=bool))
+        for problem, count in enumerate(np.bincount(seen.problems[offered],
+                                                    minlength=len(PROBLEMS))):
             if problem != USABLE and count:
                 self.counts[f"rejected_detections.{PROBLEMS[problem]}"] += int(count)
-        usable = seen.problems == USABLE
-        if allowed is not None:
-            usable &= np.asarray(allowed, dtype=bool)
-        indices = np.flatnonzero(usable)
+        indices = np.flatnonzero(offered & (seen.problems == USABLE))
         if twin is not None and len(indices):
             agree = integrity.boxes_agree_with_radio(twin.seen, indices, twin.prior.P,
                                                      self.config.gate_camera_chi2)
