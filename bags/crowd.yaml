@@ -25,4 +25,4 @@ fusion_node:
       ambiguity_chi2: 6.0
       box_centre_height: 0.875
       box_centre_bias: [-0.04, 0.06]
-      sigma_pixels: 4.0
+      sigma_pixels: 5.6

@@ -10,7 +10,8 @@ from people_detector.detections import Box
 from wsn_fusion_ros.filter import integrity
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import camera_models
-from wsn_fusion_ros.filter.image_tracks import BoxTracker, FrameTracks, TrackBinding, shifts
+from wsn_fusion_ros.filter.image_tracks import (BoxTracker, FrameTracks, TrackBinding,
+                                                doubtful_links, shifts)
 from wsn_fusion_ros.filter.camera_measurement import observe_box
 from wsn_fusion_ros.params import ParamError, build_config
 from wsn_fusion_ros.filter.live import LiveFusion
@@ -143,13 +144,119 @@ def test_box_tracker_breaks_tracks_where_people_meet_instead_of_swapping_them():
     assert len(neighbour_ids) > 1  # the neighbour's track was broken where they met
 
 
+def test_a_meeting_ends_every_track_it_involved_so_none_lingers_to_break_the_next_frames():
+    """Two people pass: where one box could continue either track both end, and once apart each
+    person's new track simply continues (the stale tracks kept breaking them, frame after frame,
+    for as long as they were near)."""
+    tracker = BoxTracker(max_gap_s=1.0)
+    started = []
+    for k in range(20):
+        a, b = 100.0 + 3.0 * k, 157.0 - 3.0 * k  # meet at k = 9.5, 1.1 box heights apart at the end
+        boxes = [Box(a, 200.0, 20.0, 50.0), Box(b, 200.0, 20.0, 50.0)]
+        before = tracker._next_id
+        tracker.update(0.1 * k, boxes)
+        started.append(tracker._next_id - before)
+    assert sum(started[15:]) == 0  # apart again: the same two tracks frame after frame
+    assert sum(started) <= 8 and len(tracker.tracks) == 2
+
+
+def test_a_link_is_doubtful_when_a_swap_a_coasting_track_or_a_spare_box_is_nearly_as_cheap():
+    inf = np.inf
+    cost = np.array([[0.05, inf], [inf, 0.05]])
+    assert not doubtful_links(cost, np.array([0, 1]), np.array([0, 1])).any()
+    swapped = np.array([[0.05, 0.15], [0.12, 0.05]])  # the swap costs 0.27 against 0.10
+    assert doubtful_links(swapped, np.array([0, 1]), np.array([0, 1])).all()
+    coasting = np.array([[0.05], [0.2]])  # track 1 unlinked, nearly as near the box
+    assert doubtful_links(coasting, np.array([0]), np.array([0])).all()
+    spare = np.array([[0.05, 0.2]])  # box 1 unlinked, within the margin of track 0
+    assert doubtful_links(spare, np.array([0]), np.array([0])).all()
+    far = np.array([[0.05, 0.35]])
+    assert not doubtful_links(far, np.array([0]), np.array([0])).any()
+
+
+def test_a_box_that_grew_into_two_people_starts_a_new_track():
+    tracker = BoxTracker(max_gap_s=1.0)
+    first = tracker.update(0.0, [Box(100.0, 200.0, 20.0, 50.0)]).ids
+    assert tracker.update(0.1, [Box(101.0, 200.0, 22.0, 52.0)]).ids == first
+    merged = tracker.update(0.2, [Box(106.0, 200.0, 32.0, 52.0)]).ids  # someone joined it
+    assert merged != first
+
+
+def test_tracks_that_met_are_reported_with_the_box_that_could_be_either():
+    tracker = BoxTracker(max_gap_s=1.0)
+    ids = tracker.update(0.0, [Box(100.0, 200.0, 20.0, 50.0), Box(112.0, 200.0, 20.0, 50.0)]).ids
+    met = tracker.update(0.1, [Box(106.0, 200.0, 20.0, 50.0)])  # one box where both were
+    assert met.met == {met.ids[0]: frozenset(ids)}
+    assert not set(ids) & met.live  # both ended: no stale copy near the new track
+
+
+def test_a_track_off_the_radio_estimate_is_not_bound_and_a_bound_one_that_leaves_it_is_released():
+    binding = TrackBinding(confirm_frames=3, release_misses=3, evidence_limit=1.5)
+    one = FrameTracks([7], frozenset({7}))
+    for _ in range(5):  # the box of someone 4 sigma per degree of freedom off the radio's estimate
+        assert not binding.observe(one, 7, 4.0)
+    assert binding.track is None
+    binding = TrackBinding(confirm_frames=3, release_misses=3, evidence_limit=1.5)
+    assert [binding.observe(one, 7, 0.5) for _ in range(3)] == [False, False, True]
+    assert binding.observe(one, 7, 2.5)  # one poor box: the mean of the last three is 1.17
+    assert not binding.observe(one, 7, 3.0) and binding.track is None  # mean 2.0: released
+
+
+def test_a_track_that_passed_two_frames_in_a_row_near_the_radio_estimate_is_used_unbound():
+    binding = TrackBinding(confirm_frames=5, release_misses=3, evidence_limit=1.5,
+                           unbound_limit=0.5)
+    one = FrameTracks([7], frozenset({7}))
+    assert [binding.observe(one, 7, 0.2) for _ in range(3)] == [False, True, True]
+    assert binding.track is None  # still not bound
+    assert not binding.observe(one, 7, 0.8)  # too far from the radio's estimate to use unbound
+    strict = TrackBinding(confirm_frames=5, release_misses=3, evidence_limit=1.5)
+    assert not any(strict.observe(one, 7, 0.2) for _ in range(3))  # 0: wait for the binding
+
+
+def test_the_one_box_left_where_the_tags_track_met_another_is_not_taken_while_alone():
+    """The tag walks behind another person: their tracks meet in one box, which may be the other
+    person with the tag hidden behind; that track is not used while it is the only one of the
+    meeting in view (a person stepping out beside it is someone else, or the tag: the radio
+    chooses), and its boxes are free again once it splits."""
+    binding = TrackBinding(confirm_frames=2, release_misses=3, unbound_limit=0.5)
+    both = FrameTracks([1, 2], frozenset({1, 2}))
+    assert binding.allowed(both) == [True, True]
+    binding.observe(both, 1, 0.1)
+    binding.allowed(both)
+    assert binding.observe(both, 1, 0.1) and binding.track == 1
+    met = FrameTracks([3], frozenset({3}), {3: frozenset({1, 2})})
+    assert binding.allowed(met) == [False]
+    binding.observe(met, None)
+    alone = FrameTracks([3], frozenset({3}))
+    assert binding.allowed(alone) == [False]
+    beside = FrameTracks([3, 4], frozenset({3, 4}))
+    assert binding.allowed(beside) == [False, True]
+    split = FrameTracks([5, 6], frozenset({5, 6}))  # track 3 ended where it parted in two
+    assert binding.allowed(split) == [True, True]
+
+
+def test_a_rival_box_where_the_best_one_is_does_not_make_the_frame_ambiguous():
+    """Two people lined up along the camera's axis give two boxes at one place: either gives the
+    same measurement, so the frame is used; a neighbour 0.6 m aside still makes it ambiguous."""
+    config, twin, fused = twins(**{"camera.ambiguity_chi2": 6.0})
+    fused.P = twin.P = np.diag([0.3, 0.1, 0.3, 0.1])
+    camera = fused.cameras["camera_optical"]
+    tagged = person_box(camera, 2.0, 5.0)
+    behind = dataclasses.replace(tagged, u=tagged.u + 1.0, height=tagged.height * 0.95)
+    assert fused.add_detections(10.1, [tagged, behind], "camera_optical") is not None
+    assert fused.counts["rejected_detections.ambiguous"] == 0
+    beside = person_box(camera, 2.6, 5.0)
+    assert fused.add_detections(10.2, [tagged, beside], "camera_optical") is None
+    assert fused.counts["rejected_detections.ambiguous"] == 1
+
+
 def test_binding_waits_out_a_missed_person_instead_of_taking_the_neighbour():
     binding = TrackBinding(confirm_frames=2, release_misses=2)
     both = FrameTracks([1, 2], frozenset({1, 2}))
     assert not binding.observe(both, 1)  # first frame of the streak
     assert binding.observe(both, 1)  # bound to track 1
     hidden = FrameTracks([2], frozenset({1, 2}))  # track 1's person missed, track 2 in view
-    assert binding.allowed(hidden.ids) == [False]
+    assert binding.allowed(hidden) == [False]
     assert not binding.observe(hidden, None) and binding.track == 1  # waits, keeps the binding
     assert not binding.observe(both, None) and not binding.observe(both, None)  # fails the gates
     assert binding.track is None  # released after two failures in a row

@@ -146,6 +146,14 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("camera.track_confirm_frames", int, 0, "association over time: a tag uses only the "
               "boxes of one image track, bound after it was the tag's best box in this many frames "
               "in a row (0: the best box of each frame, no tracks)", _non_negative),
+    ParamSpec("camera.track_evidence_chi2", float, 1.5, "a tag's image track is bound, and stays "
+              "bound, only while its boxes' squared Mahalanobis distance from the radio-only "
+              "estimate, per degree of freedom, averages at most this over the last "
+              "track_confirm_frames boxes (0: any box inside the gates)", _non_negative),
+    ParamSpec("camera.track_unbound_chi2", float, 0.5, "while no track is bound, a box whose "
+              "track was the tag's best in two frames in a row is used if its squared Mahalanobis "
+              "distance from the radio-only estimate, per degree of freedom, is at most this "
+              "(0: no camera update before a track is bound)", _non_negative),
     ParamSpec("camera.track_release_misses", int, 3, "a tag's image track is released after its "
               "box failed the gates in this many frames in a row", _positive),
     ParamSpec("camera.track_max_gap", float, 1.0, "an image track not seen for this long (s) ends",
@@ -236,6 +244,8 @@ class CameraConfig:
     box_centre_bias: tuple[float, float] | list[float] = (0.0, 0.0)
     track_confirm_frames: int = 0
     track_release_misses: int = 3
+    track_evidence_chi2: float = 1.5
+    track_unbound_chi2: float = 0.5
     track_max_gap: float = 1.0
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from people_detector.detections import Box
 from . import ekf, integrity
 from .camera_measurement import prepare_boxes
 from .image_tracks import FrameTracks
-from .tracker import Estimate, TagTracker, observe_frame_of
+from .tracker import Estimate, TagTracker, observe_frame_of, radio_distance
 
 OUTSIDE_GATE = 1e12
 
@@ -39,7 +39,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     gated: list[set[int]] = []  # per row, the columns inside the tag's gate
     bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
     for row, (_, tracker) in enumerate(active):
-        allowed = bindings[row].allowed(tracks.ids) if bindings[row] else None
+        allowed = bindings[row].allowed(tracks) if bindings[row] else None
         distances, columns = tracker.camera_candidates(*views[row], allowed)
         gate = tracker.camera_gate(views[row][0].seen.dof)
         inside = ekf.passes_gate(distances, gate)
@@ -53,12 +53,14 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         column = pairs.get(row)
         if column is not None:
             assigned.add(row)
-            rivals = [cost[row, c] for c in gated[row] if c not in taken]
+            spare = np.array([c for c in gated[row] if c not in taken], dtype=int)
+            rivals = cost[row, spare[integrity.distinct(views[row][0].seen, column, spare)]]
             if integrity.ambiguous(cost[row, column], rivals, tracker.config.camera.ambiguity_chi2):
                 tracker.counts["rejected_detections.ambiguous"] += 1
                 column = None
         if bindings[row] is not None and not bindings[row].observe(
-                tracks, None if column is None else tracks.ids[column]):
+                tracks, None if column is None else tracks.ids[column],
+                0.0 if column is None else radio_distance(*views[row], cost[row, column], column)):
             continue
         if column is not None:
             updates.append((tag, tracker.apply_camera(views[row][0], column, cost[row, column])))

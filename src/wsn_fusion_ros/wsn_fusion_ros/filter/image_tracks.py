@@ -2,16 +2,19 @@
 
 A per-frame nearest box is wrong exactly when it hurts: the tagged person is missed for a few
 frames (a nearer person hides them) while a neighbour's box sits inside the gate. Boxes are
-therefore linked frame to frame into tracks (`BoxTracker`: constant-velocity centre, IoU
-matching by scipy's linear_sum_assignment; a box that could continue either of two tracks
-starts a new one instead, so where people meet identities are broken, never swapped), and a tag
-uses only the boxes of the one track it is bound to (`TrackBinding`): bound after the same track
-was its best, unambiguous box in `confirm_frames` frames in a row, released when that track ends
-or its box fails the gates in `release_misses` frames in a row. A frame without the bound track's
-box gives no camera update, whatever else is in view.
+therefore linked frame to frame into tracks (`BoxTracker`: constant-velocity centre, matching
+by scipy's linear_sum_assignment). Where people meet, identities are broken, never swapped: a
+link that another nearly as cheap could replace (a swap of two links, a coasting track, a spare
+box) ends every track involved and starts new ones, so no stale copy lingers to spoil the next
+frame. A tag uses only the
+boxes of the one track it is bound to (`TrackBinding`): bound after the same track was its best,
+unambiguous box in `confirm_frames` frames in a row, released when that track ends or its box
+fails the gates in `release_misses` frames in a row. A frame without the bound track's box
+gives no camera update, whatever else is in view.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
@@ -23,13 +26,20 @@ from people_detector.detections import Box
 MAX_SHIFT = 0.4  # a box continues a track whose predicted centre is this near, in box heights
 MAX_HEIGHT_RATIO = 1.5  # ... and whose height is within this factor
 VELOCITY_GAIN = 0.3  # exponential smoothing of a track's centre velocity (box jitter is large)
+UNBOUND_STREAK = 2  # frames in a row a track must be a tag's best box to be used unbound
+SHAPE_CHANGE = 1.3  # a box this much wider or taller, or narrower or shorter, than its track's
+# last one is another person joining or leaving it (a merged box), not a link
+SWAP_MARGIN = 0.2  # a link is doubtful when another is within this (box heights) of as cheap
 
 
 class FrameTracks(NamedTuple):
-    """The track id of each box of a frame, and every track still alive (seen or not)."""
+    """The track id of each box of a frame, every track still alive (seen or not), and the
+    tracks started this frame where people met: {new track: the tracks, all seen on their last
+    frame together, that its box could have continued}."""
 
     ids: list[int]
     live: frozenset[int]
+    met: dict[int, frozenset[int]] = {}
 
 
 @dataclass
@@ -44,16 +54,59 @@ def shifts(tracks: Sequence[_Track], stamp: float, boxes: Sequence[Box]) -> np.n
     """How far each box is from each track's predicted box (tracks x boxes): the centre distance
     in the track's box heights (its centre moved on at its velocity to `stamp`), infinite where
     the heights differ by more than a factor MAX_HEIGHT_RATIO."""
-    if not tracks or not boxes:
-        return np.zeros((len(tracks), len(boxes)))
     predicted = np.array([(t.box.u + t.velocity[0] * (stamp - t.stamp),
                            t.box.v + t.velocity[1] * (stamp - t.stamp), t.box.height)
-                          for t in tracks])
-    seen = np.array([(b.u, b.v, b.height) for b in boxes])
-    height = predicted[:, None, 2]
+                          for t in tracks]).reshape(-1, 3)
+    return _centre_shifts(predicted, _centres(boxes))
+
+
+def doubtful_links(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """Which links (rows[i], columns[i]) of an assignment of tracks (rows) to boxes (columns) of
+    cost `cost` (infinite: no link) another is nearly as cheap as, within SWAP_MARGIN: a
+    coasting track for the box, a spare box for the track, or the swap with another link."""
+    linked_column = np.full(cost.shape[0], -1)
+    linked_column[rows] = columns
+    spare_columns = np.ones(cost.shape[1], dtype=bool)
+    spare_columns[columns] = False
+    doubtful = np.zeros(len(rows), dtype=bool)
+    for i, (row, column) in enumerate(zip(rows, columns)):
+        bar = cost[row, column] + SWAP_MARGIN
+        others = np.flatnonzero(np.isfinite(cost[:, column]))
+        others = others[others != row]
+        coasting = others[linked_column[others] < 0]
+        linked = others[linked_column[others] >= 0]
+        swap = (cost[linked, column] + cost[row, linked_column[linked]]
+                - cost[linked, linked_column[linked]])
+        doubtful[i] = (np.any(cost[coasting, column] < bar) or np.any(swap < bar)
+                       or np.any(cost[row, spare_columns] < bar))
+    return doubtful
+
+
+def _seen_together(tracks: Sequence[_Track]) -> frozenset[int]:
+    """The ids of the tracks seen last, on the same frame."""
+    last = max((t.stamp for t in tracks), default=0.0)
+    return frozenset(t.track_id for t in tracks if t.stamp == last)
+
+
+def _reshaped(before: Sequence[Box], after: Sequence[Box]) -> np.ndarray:
+    """Whether each box of `after` is more than SHAPE_CHANGE wider, taller, narrower or shorter
+    than the box of `before` it would continue."""
+    ratios = np.array([(a.width / b.width, a.height / b.height) for b, a in zip(before, after)]
+                      ).reshape(-1, 2)
+    return np.any((ratios > SHAPE_CHANGE) | (ratios < 1.0 / SHAPE_CHANGE), axis=1)
+
+
+def _centres(boxes: Sequence[Box]) -> np.ndarray:
+    return np.array([(b.u, b.v, b.height) for b in boxes]).reshape(-1, 3)
+
+
+def _centre_shifts(reference: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """Centre distances (reference rows x seen rows) in the reference's box heights, infinite
+    where the heights differ by more than a factor MAX_HEIGHT_RATIO; rows are (u, v, height)."""
+    height = reference[:, None, 2]
     ratio = seen[None, :, 2] / height
-    distance = np.hypot(seen[None, :, 0] - predicted[:, None, 0],
-                        seen[None, :, 1] - predicted[:, None, 1]) / height
+    distance = np.hypot(seen[None, :, 0] - reference[:, None, 0],
+                        seen[None, :, 1] - reference[:, None, 1]) / height
     return np.where((1.0 / MAX_HEIGHT_RATIO <= ratio) & (ratio <= MAX_HEIGHT_RATIO), distance,
                     np.inf)
 
@@ -71,18 +124,27 @@ class BoxTracker:
         self.tracks = {k: t for k, t in self.tracks.items() if stamp - t.stamp <= self.max_gap_s}
         live = list(self.tracks.values())
         cost = shifts(live, stamp, boxes)
-        ids: list[int | None] = [None] * len(boxes)
-        if live and boxes:
-            near_tracks = cost <= MAX_SHIFT
-            doubtful = near_tracks.sum(axis=0) > 1  # boxes that could continue two tracks
-            for row, column in zip(*linear_sum_assignment(np.minimum(cost, 1e6))):
-                if near_tracks[row, column] and not doubtful[column]:
-                    ids[column] = live[row].track_id
-                    self._continue(live[row], stamp, boxes[column])
-        for column, box in enumerate(boxes):
-            if ids[column] is None:
-                ids[column] = self._start(stamp, box)
-        return FrameTracks(ids, frozenset(self.tracks))
+        cost[cost > MAX_SHIFT] = np.inf
+        rows, columns = linear_sum_assignment(np.minimum(cost, 1e6))
+        linked = np.isfinite(cost[rows, columns])
+        rows, columns = rows[linked], columns[linked]
+        doubtful = doubtful_links(cost, rows, columns) | _reshaped(
+            [live[row].box for row in rows], [boxes[column] for column in columns])
+        ids = np.zeros(len(boxes), dtype=int)
+        for row, column in zip(rows[~doubtful], columns[~doubtful]):
+            ids[column] = live[row].track_id
+            self._continue(live[row], stamp, boxes[column])
+        near_doubtful = np.isfinite(cost[:, columns[doubtful]])
+        broken = near_doubtful.any(axis=1)
+        broken[rows[~doubtful]] = False
+        for row in np.flatnonzero(broken):  # every track a doubtful box could continue: no
+            del self.tracks[live[row].track_id]  # stale copy lingers to spoil the next frames
+        for column in np.flatnonzero(ids == 0):
+            ids[column] = self._start(stamp, boxes[column])
+        met = {int(ids[column]): _seen_together([live[row] for row in np.flatnonzero(near)])
+               for column, near in zip(columns[doubtful], near_doubtful.T)}
+        return FrameTracks([int(k) for k in ids], frozenset(self.tracks),
+                           {k: v for k, v in met.items() if len(v) > 1})
 
     def _continue(self, track: _Track, stamp: float, box: Box) -> None:
         dt = stamp - track.stamp
@@ -103,47 +165,93 @@ class BoxTracker:
 
 
 class TrackBinding:
-    """The image track of one camera that is a tag's person, if known."""
+    """The image track of one camera that is a tag's person, if known.
 
-    def __init__(self, confirm_frames: int, release_misses: int) -> None:
+    Evidence is the radio's: each box used, or offered to bind, carries its squared Mahalanobis
+    distance per degree of freedom from the radio-only twin's prediction. A track is bound, and
+    stays bound, only while the mean of that over its last `confirm_frames` boxes is within
+    `evidence_limit` (0: any box that passed the gates): a person hiding the tag, or walking
+    off with its track, sits off the radio's estimate frame after frame."""
+
+    def __init__(self, confirm_frames: int, release_misses: int, evidence_limit: float = 0.0,
+                 unbound_limit: float = 0.0) -> None:
         self.confirm_frames = confirm_frames
         self.release_misses = release_misses
+        self.evidence_limit = evidence_limit
+        self.unbound_limit = unbound_limit
         self.track: int | None = None
         self._streak_track: int | None = None
         self._streak = 0
         self._misses = 0
+        self._evidence: deque[float] = deque(maxlen=confirm_frames)
+        self._contested: set[int] = set()
+        self._last_chosen: int | None = None
 
-    def allowed(self, track_ids: Sequence[int]) -> list[bool]:
-        """Which boxes of a frame the tag may use: all while unbound, else the bound track's."""
-        return [self.track is None or t == self.track for t in track_ids]
+    def allowed(self, tracks: FrameTracks) -> list[bool]:
+        """Which boxes of a frame the tag may use: the bound track's; while unbound, any but the
+        one track left where the tag's bound track met another person (the tag may be hidden
+        behind that person) unless another such track is in view too."""
+        self._contested = {t for t in self._contested if t in tracks.live}
+        own = self._last_chosen if self.track is None else self.track
+        self._contested |= {t for t, met in tracks.met.items() if own is not None and own in met}
+        if self.track is not None:
+            if self.track in tracks.live:
+                return [t == self.track for t in tracks.ids]
+        lone = len(self._contested.intersection(tracks.ids)) < 2
+        return [not (lone and t in self._contested) for t in tracks.ids]
 
-    def observe(self, tracks: FrameTracks, chosen: int | None) -> bool:
+    def observe(self, tracks: FrameTracks, chosen: int | None, radio_distance: float = 0.0
+                ) -> bool:
         """Record a frame's outcome: `chosen` the track of the box that passed every check (None:
-        none did). Returns True when the tag may be updated with that box now (bound to it).
-        A frame without the bound track's box (its person missed) neither counts nor binds."""
+        none did), `radio_distance` that box's squared Mahalanobis distance per degree of freedom
+        from the radio twin. Returns True when the tag may be updated with that box now (bound
+        to it). A frame without the bound track's box (its person missed) neither counts nor
+        binds."""
         if self.track is not None:
             if self.track not in tracks.live:
-                self.track = None
+                self._release()
             elif self.track not in tracks.ids:
                 return False
             elif chosen == self.track:
-                self._misses = 0
-                return True
+                self._evidence.append(radio_distance)
+                if self._agrees():
+                    self._misses = 0
+                    return True
+                self._release()  # its boxes have left the radio's estimate: someone else's now
+                return False
             else:
                 self._misses += 1
                 if self._misses >= self.release_misses:
-                    self.track = None
+                    self._release()
                 return False
         if chosen is None:
-            self._streak_track, self._streak = None, 0
+            self._start_streak(None)
             return False
-        self._streak = self._streak + 1 if chosen == self._streak_track else 1
+        self._last_chosen = chosen
+        if chosen != self._streak_track and self._streak_track not in tracks.met.get(chosen, ()):
+            self._start_streak(chosen)
         self._streak_track = chosen
-        if self._streak >= self.confirm_frames:
+        self._streak += 1
+        self._evidence.append(radio_distance)
+        if self._streak >= self.confirm_frames and self._agrees():
             self.track, self._misses = chosen, 0
             return True
-        return False
+        return (self.unbound_limit > 0.0 and self._streak >= UNBOUND_STREAK
+                and radio_distance <= self.unbound_limit)
+
+    def _agrees(self) -> bool:
+        return self.evidence_limit <= 0.0 or float(np.mean(self._evidence)) <= self.evidence_limit
+
+    def _start_streak(self, track: int | None) -> None:
+        self._streak_track, self._streak = track, 0
+        self._evidence.clear()
+
+    def _release(self) -> None:
+        self.track, self._misses = None, 0
+        self._start_streak(None)
 
     def reset(self) -> None:
         """Forget the binding."""
-        self.track, self._streak_track, self._streak, self._misses = None, None, 0, 0
+        self._release()
+        self._contested.clear()
+        self._last_chosen = None

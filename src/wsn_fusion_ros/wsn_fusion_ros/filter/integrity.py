@@ -5,7 +5,9 @@ confident in the wrong place and, gating against its own state, would then refus
 that contradict it. Three guards keep it honest, each against the WSN-only twin that sees the
 same ranges and no camera (so no box can pull it away):
 - a box is used only where the twin agrees it may be the tag (`boxes_agree_with_radio`);
-- a frame whose best box has a rival of nearly the same likelihood gives no update (`ambiguous`);
+- a frame whose best box has a rival of nearly the same likelihood gives no update (`ambiguous`),
+  unless the rival is where the best box is, within the measurement noise (`distinct`): two
+  people that one box could be either of give the same measurement;
 - after every update the fused position must stay consistent with the twin's
   (`twin_distance_squared` within the integrity gate); when it does not, the fused filter takes
   the twin's state and ignores the camera for a hold-off time (the tracker counts the event).
@@ -43,6 +45,16 @@ def boxes_agree_with_radio(twin_seen: BoxObservations, indices: np.ndarray, twin
         d2 = twin_seen.distances_squared(twin_P, indices[usable])
         agree[usable] = ekf.passes_gate(d2, ekf.gate_for_dof(gate_1dof, twin_seen.dof))
     return agree
+
+
+def distinct(seen: BoxObservations, best: int, rivals: np.ndarray) -> np.ndarray:
+    """Which boxes `rivals` are not where box `best` is: the difference of their measurements
+    exceeds the measurement noise R, by a squared Mahalanobis distance over its degrees of
+    freedom."""
+    if not len(rivals):
+        return np.zeros(0, dtype=bool)
+    difference = seen.innovations[rivals] - seen.innovations[best]
+    return ekf.mahalanobis_squared(np.ascontiguousarray(difference), seen.R) > seen.dof
 
 
 def ambiguous(best: float, rivals: Sequence[float], margin_chi2: float) -> bool:

@@ -184,12 +184,13 @@ class TagTracker:
             self.pending_boxes = (frame_id, list(boxes))
             return None
         binding = self.binding(frame_id, tracks)
-        allowed = binding.allowed(tracks.ids) if binding else None
+        allowed = binding.allowed(tracks) if binding else None
         frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
         (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
         chosen = self._unambiguous_best(view.seen, *self.camera_candidates(view, twin, allowed))
         if binding is not None and not binding.observe(
-                tracks, None if chosen is None else tracks.ids[chosen[1]]):
+                tracks, None if chosen is None else tracks.ids[chosen[1]],
+                0.0 if chosen is None else radio_distance(view, twin, *chosen)):
             return None
         return None if chosen is None else self.apply_camera(view, chosen[1], chosen[0])
 
@@ -200,7 +201,9 @@ class TagTracker:
             return None
         if frame_id not in self.bindings:
             self.bindings[frame_id] = TrackBinding(camera.track_confirm_frames,
-                                                   camera.track_release_misses)
+                                                   camera.track_release_misses,
+                                                   camera.track_evidence_chi2,
+                                                   camera.track_unbound_chi2)
         return self.bindings[frame_id]
 
     def _unambiguous_best(self, seen: BoxObservations, distances: np.ndarray, indices: np.ndarray
@@ -211,7 +214,8 @@ class TagTracker:
             return None
         order = np.argsort(distances, kind="stable")
         best, rivals = distances[order[0]], distances[order[1:]]
-        rivals = rivals[ekf.passes_gate(rivals, self.camera_gate(seen.dof))]
+        rivals = rivals[ekf.passes_gate(rivals, self.camera_gate(seen.dof))
+                        & integrity.distinct(seen, indices[order[0]], indices[order[1:]])]
         if integrity.ambiguous(best, rivals, self.config.camera.ambiguity_chi2):
             self.counts["rejected_detections.ambiguous"] += 1
             return None
@@ -440,6 +444,15 @@ class TagTracker:
         if observation is None:
             return Estimate(self.stamp, self.x, self.P, False)
         return Estimate(self.stamp, self.x, self.P, True, observation.box, observation.camera_frame)
+
+
+def radio_distance(view: CameraView, twin: CameraView | None, distance_squared: float,
+                   index: int) -> float:
+    """Box `index`'s squared Mahalanobis distance per degree of freedom from the radio twin's
+    prediction (from the filter's own, `distance_squared`, without a twin)."""
+    if twin is not None:
+        distance_squared = float(twin.seen.distances_squared(twin.prior.P, np.array([index]))[0])
+    return distance_squared / view.seen.dof
 
 
 def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id: str,
