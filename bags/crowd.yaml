@@ -23,6 +23,7 @@ fusion_node:
       measurement: pixel
       track_confirm_frames: 5
       ambiguity_chi2: 6.0
+      track_unbound_chi2: 0.5
       box_centre_height: 0.875
       box_centre_bias: [-0.04, 0.06]
       sigma_pixels: 5.6

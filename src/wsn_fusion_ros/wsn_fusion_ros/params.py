@@ -150,7 +150,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "bound, only while its boxes' squared Mahalanobis distance from the radio-only "
               "estimate, per degree of freedom, averages at most this over the last "
               "track_confirm_frames boxes (0: any box inside the gates)", _non_negative),
-    ParamSpec("camera.track_unbound_chi2", float, 0.5, "while no track is bound, a box whose "
+    ParamSpec("camera.track_unbound_chi2", float, 0.0, "while no track is bound, a box whose "
               "track was the tag's best in two frames in a row is used if its squared Mahalanobis "
               "distance from the radio-only estimate, per degree of freedom, is at most this "
               "(0: no camera update before a track is bound)", _non_negative),
@@ -245,7 +245,7 @@ class CameraConfig:
     track_confirm_frames: int = 0
     track_release_misses: int = 3
     track_evidence_chi2: float = 1.5
-    track_unbound_chi2: float = 0.5
+    track_unbound_chi2: float = 0.0
     track_max_gap: float = 1.0
 
 @dataclass(frozen=True)

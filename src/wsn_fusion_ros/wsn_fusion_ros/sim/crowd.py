@@ -251,14 +251,15 @@ def crowd(seed: int = 1) -> Scenario:
 
 def _camera_settings(detector: DetectorModel) -> tuple[tuple[str, object], ...]:
     """The camera.* fusion settings of the scene (README, crowd results): association over time
-    (image tracks, no update on an ambiguous frame), and the detector's boxes as they are: centred
+    (image tracks, no update on an ambiguous frame, a track's boxes used before it is bound when
+    they sit close to the radio's estimate), and the detector's boxes as they are: centred
     between head and feet, less the detector's mean centre offset, and as sigma_pixels the
     centre error of a 50 px person (0.06-0.07 of the box height, DESIGN.md §7b) grown by
     sqrt((1 + rho) / (1 - rho)) for its correlation rho from frame to frame: the filter takes
     each frame's error as new, so it must not count correlated frames as independent ones."""
     rho = detector.error_correlation
     sigma = 50.0 * float(np.mean(detector.centre_sd)) * float(np.sqrt((1 + rho) / (1 - rho)))
-    return (("track_confirm_frames", 5), ("ambiguity_chi2", 6.0),
+    return (("track_confirm_frames", 5), ("ambiguity_chi2", 6.0), ("track_unbound_chi2", 0.5),
             ("box_centre_height", Scenario.body_height / 2),
             ("box_centre_bias", [float(b) for b in detector.centre_bias]),
             ("sigma_pixels", round(sigma, 1)))
