@@ -297,7 +297,7 @@ def test_the_detectors_mean_centre_offset_is_taken_off_the_box():
 
 def test_crowd_bag_fused_no_worse_than_radio_and_scored_by_identity(tmp_path):
     result = evaluate(ROOT / "bags" / "crowd", ROOT / "bags" / "crowd.yaml", tmp_path)
-    assert result["fused_to_wsn_rmse_2d"] <= 1.05
+    assert result["fused_to_wsn_rmse_2d"] <= 0.92  # 0.87 measured; 0.95 before the evidence
     assert result["right_box_fraction"] >= 0.95
     assert result["counts"]["by_reason"].get("rejected_ranges.gated", 0) == 0  # the twin gates
     assert "integrity_resets" in result["counts"]

@@ -5,12 +5,13 @@ frames (a nearer person hides them) while a neighbour's box sits inside the gate
 therefore linked frame to frame into tracks (`BoxTracker`: constant-velocity centre, matching
 by scipy's linear_sum_assignment). Where people meet, identities are broken, never swapped: a
 link that another nearly as cheap could replace (a swap of two links, a coasting track, a spare
-box) ends every track involved and starts new ones, so no stale copy lingers to spoil the next
-frame. A tag uses only the
-boxes of the one track it is bound to (`TrackBinding`): bound after the same track was its best,
-unambiguous box in `confirm_frames` frames in a row, released when that track ends or its box
-fails the gates in `release_misses` frames in a row. A frame without the bound track's box
-gives no camera update, whatever else is in view.
+box), or a box reshaped as when someone joins or leaves it, ends every track that box could
+continue and starts a new one, so no stale copy lingers to spoil the next frames. A tag uses
+only the boxes of the one track it is bound to (`TrackBinding`): bound after the same track was
+its best, unambiguous box in `confirm_frames` frames in a row close to the radio's estimate,
+released when that track ends, its box fails the gates in `release_misses` frames in a row or
+its boxes leave the radio's estimate. A frame without the bound track's box gives no camera
+update, whatever else is in view.
 """
 from __future__ import annotations
 
@@ -142,7 +143,7 @@ class BoxTracker:
         for column in np.flatnonzero(ids == 0):
             ids[column] = self._start(stamp, boxes[column])
         met = {int(ids[column]): _seen_together([live[row] for row in np.flatnonzero(near)])
-               for column, near in zip(columns[doubtful], near_doubtful.T)}
+               for column, near in zip(columns[doubtful], near_doubtful.T & broken)}
         return FrameTracks([int(k) for k in ids], frozenset(self.tracks),
                            {k: v for k, v in met.items() if len(v) > 1})
 
