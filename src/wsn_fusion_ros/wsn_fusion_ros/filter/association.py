@@ -3,7 +3,8 @@
 Each tag's filter scores every usable box by the squared Mahalanobis distance of its camera
 observation; scipy's linear_sum_assignment picks the assignment of least total distance, so a
 box is used for at most one tag, and a pair outside the chi-square gate is never made. A tag whose
-box has a rival in its gate that no other tag took, nearly as likely, gets no update (ambiguous).
+box has a rival in its gate that no other tag took, nearly as likely and not where its box is,
+gets no update (ambiguous).
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from scipy.optimize import linear_sum_assignment
 from people_detector.detections import Box
 
 from . import ekf, integrity
-from .camera_measurement import prepare_boxes
+from .camera_measurement import BoxObservations, prepare_boxes
 from .image_tracks import FrameTracks
 from .tracker import Estimate, TagTracker, observe_frame_of, radio_distance
 
@@ -53,9 +54,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         column = pairs.get(row)
         if column is not None:
             assigned.add(row)
-            spare = np.array([c for c in gated[row] if c not in taken], dtype=int)
-            rivals = cost[row, spare[integrity.distinct(views[row][0].seen, column, spare)]]
-            if integrity.ambiguous(cost[row, column], rivals, tracker.config.camera.ambiguity_chi2):
+            if _ambiguous(tracker, views[row][0].seen, cost[row], column, gated[row] - taken):
                 tracker.counts["rejected_detections.ambiguous"] += 1
                 column = None
         if bindings[row] is not None and not bindings[row].observe(
@@ -68,3 +67,15 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         if row not in assigned:
             tracker.counts["rejected_detections.unassigned"] += 1
     return updates
+
+
+def _ambiguous(tracker: TagTracker, seen: BoxObservations, distances: np.ndarray, column: int,
+               spare: set[int]) -> bool:
+    """Whether a box no other tag took (`spare`, inside the gate) is nearly as likely for this
+    tag as its assigned box `column`, and not where that box is (integrity.ambiguous)."""
+    margin = tracker.config.camera.ambiguity_chi2
+    if margin <= 0.0 or not spare:
+        return False
+    rivals = np.array(sorted(spare), dtype=int)
+    rivals = rivals[integrity.distinct(seen, column, rivals)]
+    return integrity.ambiguous(distances[column], distances[rivals], margin)

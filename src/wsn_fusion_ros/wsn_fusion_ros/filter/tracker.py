@@ -214,11 +214,13 @@ class TagTracker:
             return None
         order = np.argsort(distances, kind="stable")
         best, rivals = distances[order[0]], distances[order[1:]]
-        rivals = rivals[ekf.passes_gate(rivals, self.camera_gate(seen.dof))
-                        & integrity.distinct(seen, indices[order[0]], indices[order[1:]])]
-        if integrity.ambiguous(best, rivals, self.config.camera.ambiguity_chi2):
-            self.counts["rejected_detections.ambiguous"] += 1
-            return None
+        margin = self.config.camera.ambiguity_chi2
+        if margin > 0.0:
+            rivals = rivals[ekf.passes_gate(rivals, self.camera_gate(seen.dof))
+                            & integrity.distinct(seen, indices[order[0]], indices[order[1:]])]
+            if integrity.ambiguous(best, rivals, margin):
+                self.counts["rejected_detections.ambiguous"] += 1
+                return None
         return float(best), int(indices[order[0]])
 
     def accepts_frame(self, stamp: float, boxes: Sequence[Box], frame_id: str) -> bool:
