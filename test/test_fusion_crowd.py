@@ -200,6 +200,7 @@ def test_a_track_off_the_radio_estimate_is_not_bound_and_a_bound_one_that_leaves
     assert [binding.observe(one, 7, 0.5) for _ in range(3)] == [False, False, True]
     assert binding.observe(one, 7, 2.5)  # one poor box: the mean of the last three is 1.17
     assert not binding.observe(one, 7, 3.0) and binding.track is None  # mean 2.0: released
+    assert binding.counts["camera_tracks.released_by_radio"] == 1
 
 
 def test_a_track_that_passed_two_frames_in_a_row_near_the_radio_estimate_is_used_unbound():
@@ -233,6 +234,8 @@ def test_the_one_box_left_where_the_tags_track_met_another_is_not_taken_while_al
     assert binding.allowed(beside) == [False, True]
     split = FrameTracks([5, 6], frozenset({5, 6}))  # track 3 ended where it parted in two
     assert binding.allowed(split) == [True, True]
+    assert binding.counts["rejected_detections.maybe_hiding_tag"] == 3
+    assert binding.counts["camera_tracks.bound"] == 1
 
 
 def test_a_rival_box_where_the_best_one_is_does_not_make_the_frame_ambiguous():
@@ -299,6 +302,7 @@ def test_crowd_bag_fused_no_worse_than_radio_and_scored_by_identity(tmp_path):
     result = evaluate(ROOT / "bags" / "crowd", ROOT / "bags" / "crowd.yaml", tmp_path)
     assert result["fused_to_wsn_rmse_2d"] <= 0.92  # 0.87 measured; 0.95 before the evidence
     assert result["right_box_fraction"] >= 0.95
+    assert result["counts"]["camera_tracks"]["bound"] > 0
     assert result["counts"]["by_reason"].get("rejected_ranges.gated", 0) == 0  # the twin gates
     assert "integrity_resets" in result["counts"]
 

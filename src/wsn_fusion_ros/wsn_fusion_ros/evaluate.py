@@ -124,6 +124,8 @@ def _counts(c: Counter, data: BagData) -> dict:
         "restarts": c["restarts"],
         "integrity_resets": c["integrity_resets"],
         "time_jump_resets": c["time_jump_resets"],
+        "camera_tracks": {k.split(".", 1)[1]: v for k, v in sorted(c.items())
+                          if k.startswith("camera_tracks.")},
     }
 
 

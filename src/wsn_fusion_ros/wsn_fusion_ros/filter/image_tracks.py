@@ -15,7 +15,7 @@ update, whatever else is in view.
 """
 from __future__ import annotations
 
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
@@ -172,10 +172,13 @@ class TrackBinding:
     distance per degree of freedom from the radio-only twin's prediction. A track is bound, and
     stays bound, only while the mean of that over its last `confirm_frames` boxes is within
     `evidence_limit` (0: any box that passed the gates): a person hiding the tag, or walking
-    off with its track, sits off the radio's estimate frame after frame."""
+    off with its track, sits off the radio's estimate frame after frame. `counts` (shared with
+    the tag's filter, for diagnostics) counts bindings, releases by the radio's evidence and by
+    the gates, and boxes refused as maybe hiding the tag."""
 
     def __init__(self, confirm_frames: int, release_misses: int, evidence_limit: float = 0.0,
-                 unbound_limit: float = 0.0) -> None:
+                 unbound_limit: float = 0.0, counts: Counter[str] | None = None) -> None:
+        self.counts = Counter() if counts is None else counts  # events, for diagnostics
         self.confirm_frames = confirm_frames
         self.release_misses = release_misses
         self.evidence_limit = evidence_limit
@@ -199,7 +202,10 @@ class TrackBinding:
             if self.track in tracks.live:
                 return [t == self.track for t in tracks.ids]
         lone = len(self._contested.intersection(tracks.ids)) < 2
-        return [not (lone and t in self._contested) for t in tracks.ids]
+        allowed = [not (lone and t in self._contested) for t in tracks.ids]
+        if refused := allowed.count(False):
+            self.counts["rejected_detections.maybe_hiding_tag"] += refused
+        return allowed
 
     def observe(self, tracks: FrameTracks, chosen: int | None, radio_distance: float = 0.0
                 ) -> bool:
@@ -219,11 +225,13 @@ class TrackBinding:
                     self._misses = 0
                     return True
                 self._release()  # its boxes have left the radio's estimate: someone else's now
+                self.counts["camera_tracks.released_by_radio"] += 1
                 return False
             else:
                 self._misses += 1
                 if self._misses >= self.release_misses:
                     self._release()
+                    self.counts["camera_tracks.released_by_gates"] += 1
                 return False
         if chosen is None:
             self._start_streak(None)
@@ -236,6 +244,7 @@ class TrackBinding:
         self._evidence.append(radio_distance)
         if self._streak >= self.confirm_frames and self._agrees():
             self.track, self._misses = chosen, 0
+            self.counts["camera_tracks.bound"] += 1
             return True
         return (self.unbound_limit > 0.0 and self._streak >= UNBOUND_STREAK
                 and radio_distance <= self.unbound_limit)
