@@ -16,7 +16,7 @@ from scipy.optimize import linear_sum_assignment
 from people_detector.detections import Box
 
 from . import ekf, integrity
-from .camera_measurement import BoxObservations, prepare_boxes
+from .camera_measurement import prepare_boxes
 from .image_tracks import FrameTracks
 from .tracker import Estimate, TagTracker, observe_frame_of, radio_distance
 
@@ -54,7 +54,9 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         column = pairs.get(row)
         if column is not None:
             assigned.add(row)
-            if _ambiguous(tracker, views[row][0].seen, cost[row], column, gated[row] - taken):
+            spare = np.array(sorted(gated[row] - taken), dtype=int)  # rivals no tag took
+            if integrity.ambiguous_rivals(views[row][0].seen, column, cost[row, column], spare,
+                                          cost[row, spare], tracker.config.camera.ambiguity_chi2):
                 tracker.counts["rejected_detections.ambiguous"] += 1
                 column = None
         if bindings[row] is not None and not bindings[row].observe(
@@ -68,14 +70,3 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
             tracker.counts["rejected_detections.unassigned"] += 1
     return updates
 
-
-def _ambiguous(tracker: TagTracker, seen: BoxObservations, distances: np.ndarray, column: int,
-               spare: set[int]) -> bool:
-    """Whether a box no other tag took (`spare`, inside the gate) is nearly as likely for this
-    tag as its assigned box `column`, and not where that box is (integrity.ambiguous)."""
-    margin = tracker.config.camera.ambiguity_chi2
-    if margin <= 0.0 or not spare:
-        return False
-    rivals = np.array(sorted(spare), dtype=int)
-    rivals = rivals[integrity.distinct(seen, column, rivals)]
-    return integrity.ambiguous(distances[column], distances[rivals], margin)

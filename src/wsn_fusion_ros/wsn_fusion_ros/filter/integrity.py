@@ -57,6 +57,16 @@ def distinct(seen: BoxObservations, best: int, rivals: np.ndarray) -> np.ndarray
     return ekf.mahalanobis_squared(np.ascontiguousarray(difference), seen.R) > seen.dof
 
 
+def ambiguous_rivals(seen: BoxObservations, best: int, best_d2: float, rivals: np.ndarray,
+                     rivals_d2: np.ndarray, margin_chi2: float) -> bool:
+    """`ambiguous` for box `best` (squared distance best_d2) of a frame seen as `seen` against
+    the boxes `rivals` (squared distances rivals_d2), leaving out the rivals where it is
+    (`distinct`)."""
+    if margin_chi2 <= 0.0 or not len(rivals):
+        return False
+    return ambiguous(best_d2, rivals_d2[distinct(seen, best, rivals)], margin_chi2)
+
+
 def ambiguous(best: float, rivals: Sequence[float], margin_chi2: float) -> bool:
     """True when a rival box's squared distance is within `margin_chi2` of the best one's: the
     likelihood ratio exp(margin / 2) that would tell them apart is not there (0 disables)."""

@@ -213,15 +213,13 @@ class TagTracker:
         if not len(indices):
             return None
         order = np.argsort(distances, kind="stable")
-        best, rivals = distances[order[0]], distances[order[1:]]
-        margin = self.config.camera.ambiguity_chi2
-        if margin > 0.0:
-            rivals = rivals[ekf.passes_gate(rivals, self.camera_gate(seen.dof))
-                            & integrity.distinct(seen, indices[order[0]], indices[order[1:]])]
-            if integrity.ambiguous(best, rivals, margin):
-                self.counts["rejected_detections.ambiguous"] += 1
-                return None
-        return float(best), int(indices[order[0]])
+        best, rivals = order[0], order[1:]
+        rivals = rivals[ekf.passes_gate(distances[rivals], self.camera_gate(seen.dof))]
+        if integrity.ambiguous_rivals(seen, indices[best], distances[best], indices[rivals],
+                                      distances[rivals], self.config.camera.ambiguity_chi2):
+            self.counts["rejected_detections.ambiguous"] += 1
+            return None
+        return float(distances[best]), int(indices[best])
 
     def accepts_frame(self, stamp: float, boxes: Sequence[Box], frame_id: str) -> bool:
         """Count the frame; True when it can update this filter (camera, boxes, state, order)."""
