@@ -21,7 +21,7 @@ fusion_node:
       distortion: [-0.05, 0.01, 0.0, 0.0, 0.0]
       sigma_obj: 0.2
       measurement: pixel
-      track_confirm_frames: 5
+      track_confirm_frames: 3
       ambiguity_chi2: 6.0
       track_unbound_chi2: 0.5
       box_centre_height: 0.875

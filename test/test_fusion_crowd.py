@@ -5,9 +5,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from people_detector.detections import Box
-from wsn_fusion_ros.filter import integrity
+from wsn_fusion_ros.filter import ekf, integrity
+from wsn_fusion_ros.filter.association import assign_detections
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import camera_models
 from wsn_fusion_ros.filter.image_tracks import (BoxTracker, FrameTracks, TrackBinding,
@@ -300,11 +302,58 @@ def test_the_detectors_mean_centre_offset_is_taken_off_the_box():
 
 def test_crowd_bag_fused_no_worse_than_radio_and_scored_by_identity(tmp_path):
     result = evaluate(ROOT / "bags" / "crowd", ROOT / "bags" / "crowd.yaml", tmp_path)
-    assert result["fused_to_wsn_rmse_2d"] <= 0.92  # 0.87 measured; 0.95 before the evidence
+    assert result["fused_to_wsn_rmse_2d"] <= 0.88  # 0.84 measured; 0.95 before the evidence
     assert result["right_box_fraction"] >= 0.95
     assert result["counts"]["camera_tracks"]["bound"] > 0
     assert result["counts"]["by_reason"].get("rejected_ranges.gated", 0) == 0  # the twin gates
     assert "integrity_resets" in result["counts"]
+
+
+def _box_off_the_radio(fused, stamp, low, high):
+    """A person box beside the tag whose squared distance (2 dof) from the radio twin's
+    prediction at `stamp` lies between `low` and `high`, and that distance."""
+    camera, twin = fused.cameras["camera_optical"], fused.radio.predicted(stamp)
+    for dx in np.arange(0.05, 3.0, 0.05):
+        box = person_box(camera, 2.0 + dx, 5.0)
+        seen = observe_box(box, twin.x, camera, fused.config.camera, fused.config.tag_height)
+        S = seen.H @ twin.P @ seen.H.T + seen.R
+        d2 = float(seen.innovation @ np.linalg.solve(S, seen.innovation))
+        if low < d2 < high:
+            return box, d2
+    raise AssertionError("no such box")
+
+
+def test_one_tag_uses_only_boxes_close_to_the_radio_and_several_tags_keep_the_camera_gate():
+    """Among untagged people a box inside the wide camera gate around the radio is often
+    somebody else's (crowd, default settings: 5 of 10 seeds worse than radio alone with it);
+    gate_camera_radio_chi2 (1.64 for 1 dof: 3.22 for a pixel's 2) keeps those out. Several
+    tags share boxes by their global assignment, which keeps gate_camera_chi2 (car bag)."""
+    config, _, fused = twins()
+    box, d2 = _box_off_the_radio(fused, 10.1, ekf.gate_for_dof(1.64, 2),
+                                 ekf.gate_for_dof(config.gate_camera_chi2, 2))
+    assert fused.add_detections(10.1, [box], "camera_optical") is None
+    assert fused.counts["rejected_detections.radio_disagrees"] == 1
+    _, _, wide = twins(gate_camera_radio_chi2=0.0)
+    assert wide.add_detections(10.1, [box], "camera_optical").box == box
+    _, _, tag_1 = twins()
+    _, _, tag_2 = twins()
+    tag_2.x = tag_2.x + np.array([0.0, 0.0, 3.0, 0.0])  # another tag 3 m further on
+    updates = assign_detections({"tag_1": tag_1, "tag_2": tag_2}, 10.1, [box], "camera_optical")
+    assert [(tag, update.box) for tag, update in updates] == [("tag_1", box)]
+
+
+def test_crowd_bag_at_default_association_settings_is_no_worse_than_radio(tmp_path):
+    """The crowd bag with only its camera and detector described (no association settings):
+    1.24x WSN-only with the wide camera gate around the radio, 0.92x with the default's."""
+    doc = yaml.safe_load((ROOT / "bags" / "crowd.yaml").read_text())
+    camera = doc["fusion_node"]["ros__parameters"]["camera"]
+    for key in ("track_confirm_frames", "ambiguity_chi2", "track_unbound_chi2"):
+        del camera[key]
+    params = tmp_path / "defaults.yaml"
+    params.write_text(yaml.safe_dump(doc))
+    result = evaluate(ROOT / "bags" / "crowd", params, tmp_path / "out")
+    assert result["fused_to_wsn_rmse_2d"] <= 0.96
+    assert result["counts"]["camera_tracks"] == {}
 
 
 def test_no_box_is_taken_once_the_tags_ranges_have_stopped():
@@ -355,11 +404,14 @@ def _swap_walk(settings: dict, seed: int) -> tuple[float, float, float]:
 
 
 def test_two_people_swapping_sides_the_track_does_not_follow_the_untagged_one():
-    """Association over time (image tracks, camera.track_confirm_frames) keeps the fused track on
-    the tagged person through a swap; the per-frame nearest box (the default) is led onto the
-    other person on some seeds, which is what makes this test able to fail."""
-    nearest = [_swap_walk({}, seed) for seed in range(1, 6)]
+    """The default (per-frame nearest box, only boxes close to the radio's estimate) and
+    association over time (image tracks, camera.track_confirm_frames) keep the fused track on
+    the tagged person through a swap; the per-frame nearest box inside the wide camera gate
+    around the radio (gate_camera_radio_chi2 0, the default before) is led onto the other
+    person on some seeds, which is what makes this test able to fail."""
+    nearest = [_swap_walk({"gate_camera_radio_chi2": 0.0}, seed) for seed in range(1, 6)]
     assert any(to_other < to_tagged for to_tagged, to_other, _ in nearest)
-    for seed in range(1, 6):
-        to_tagged, to_other, wsn = _swap_walk({"camera.track_confirm_frames": 5}, seed)
-        assert to_tagged < to_other and to_tagged <= 1.2 * wsn + 0.05
+    for settings in ({}, {"camera.track_confirm_frames": 5}):
+        for seed in range(1, 6):
+            to_tagged, to_other, wsn = _swap_walk(settings, seed)
+            assert to_tagged < to_other and to_tagged <= 1.2 * wsn + 0.05

@@ -187,7 +187,8 @@ class TagTracker:
         allowed = binding.allowed(tracks) if binding else None
         frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
         (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
-        chosen = self._unambiguous_best(view.seen, *self.camera_candidates(view, twin, allowed))
+        chosen = self._unambiguous_best(view.seen, *self.camera_candidates(
+            view, twin, allowed, self.config.gate_camera_radio_chi2))
         if binding is not None and not binding.observe(
                 tracks, None if chosen is None else tracks.ids[chosen[1]],
                 0.0 if chosen is None else radio_distance(view, twin, *chosen)):
@@ -246,11 +247,12 @@ class TagTracker:
         return True
 
     def camera_candidates(self, view: CameraView, twin: CameraView | None,
-                          allowed: Sequence[bool] | None = None
+                          allowed: Sequence[bool] | None = None, radio_gate_1dof: float = 0.0
                           ) -> tuple[np.ndarray, np.ndarray]:
         """(squared Mahalanobis distances, box indices) of the usable boxes of a camera frame (of
         the `allowed` ones, if given) in this filter's `view` of it (observe_frame_of); with its
-        radio `twin`'s view, only the boxes that pass the camera gate around the twin too."""
+        radio `twin`'s view, only the boxes that pass the gate `radio_gate_1dof` (0: the camera
+        gate) around the twin too."""
         seen = view.seen
         offered = (np.ones(len(seen.problems), dtype=bool) if allowed is None
                    else np.asarray(allowed, dtype=bool))
@@ -260,8 +262,8 @@ class TagTracker:
                 self.counts[f"rejected_detections.{PROBLEMS[problem]}"] += int(count)
         indices = np.flatnonzero(offered & (seen.problems == USABLE))
         if twin is not None and len(indices):
-            agree = integrity.boxes_agree_with_radio(twin.seen, indices, twin.prior.P,
-                                                     self.config.gate_camera_chi2)
+            agree = integrity.boxes_agree_with_radio(
+                twin.seen, indices, twin.prior.P, radio_gate_1dof or self.config.gate_camera_chi2)
             self.counts["rejected_detections.radio_disagrees"] += int(len(agree) - agree.sum())
             indices = indices[agree]
         if not len(indices):

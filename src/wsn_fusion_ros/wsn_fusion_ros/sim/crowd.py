@@ -259,7 +259,7 @@ def _camera_settings(detector: DetectorModel) -> tuple[tuple[str, object], ...]:
     each frame's error as new, so it must not count correlated frames as independent ones."""
     rho = detector.error_correlation
     sigma = 50.0 * float(np.mean(detector.centre_sd)) * float(np.sqrt((1 + rho) / (1 - rho)))
-    return (("track_confirm_frames", 5), ("ambiguity_chi2", 6.0), ("track_unbound_chi2", 0.5),
+    return (("track_confirm_frames", 3), ("ambiguity_chi2", 6.0), ("track_unbound_chi2", 0.5),
             ("box_centre_height", Scenario.body_height / 2),
             ("box_centre_bias", [float(b) for b in detector.centre_bias]),
             ("sigma_pixels", round(sigma, 1)))
