@@ -304,6 +304,7 @@ def test_crowd_bag_fused_no_worse_than_radio_and_scored_by_identity(tmp_path):
     result = evaluate(ROOT / "bags" / "crowd", ROOT / "bags" / "crowd.yaml", tmp_path)
     assert result["fused_to_wsn_rmse_2d"] <= 0.88  # 0.84 measured; 0.95 before the evidence
     assert result["right_box_fraction"] >= 0.95
+    assert 0.0 < result["merged_box_fraction"] <= 1.0 - result["right_box_fraction"]
     assert result["counts"]["camera_tracks"]["bound"] > 0
     assert result["counts"]["by_reason"].get("rejected_ranges.gated", 0) == 0  # the twin gates
     assert "integrity_resets" in result["counts"]

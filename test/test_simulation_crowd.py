@@ -10,7 +10,8 @@ from people_detector.detections import decode
 from wsn_fusion_ros.bag import bagio
 from wsn_fusion_ros.sim import simulate as simulate_cli
 from wsn_fusion_ros.sim.crowd import CROWD_CAMERA_POSITION, TrueBox, crowd, true_boxes
-from wsn_fusion_ros.sim.identity import HEADER, identity_rows, read_identity, write_identity
+from wsn_fusion_ros.sim.identity import (HEADER, identity_rows, people_in, read_identity,
+                                         write_identity)
 from wsn_fusion_ros.sim.simulation import (FALSE_POSITIVE, START_STAMP, Person, SimulatedRun,
                                        simulate)
 
@@ -210,6 +211,12 @@ def test_identity_csv_round_trips(tmp_path, runs):
     (tmp_path / "bad.csv").write_text("a,b\n")
     with pytest.raises(ValueError, match="not an identity CSV"):
         read_identity(tmp_path / "bad.csv")
+
+
+def test_the_people_a_box_is_of_by_its_label():
+    assert people_in("tag_1") == ("tag_1",)
+    assert people_in("merged:person_3+tag_1") == ("person_3", "tag_1")
+    assert people_in(FALSE_POSITIVE) == ()
 
 
 @pytest.mark.parametrize("scenario", ["crowd", "hallway_two_people"])

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from . import cli
-from .evaluation import (BagData, EvaluationError, camera_models, check_anchors, load_bag, metrics,
-                         right_box_fraction, run_fusion, wrong_assignment_fraction, write_estimates)
+from .evaluation import (BagData, EvaluationError, box_owner_fractions, camera_models, check_anchors,
+                         load_bag, metrics, run_fusion, wrong_assignment_fraction, write_estimates)
 from .sim.identity import read_identity
 from .params import MODES, build_config, load_params_file
 from .plots import sigma_plot, trajectory_plot
@@ -57,7 +57,7 @@ def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = 
             series, data.truth, cameras, BODY_CENTRE_HEIGHT)
         identity_file = identity_file or _beside(bag, ".identity.csv")
         if identity_file.exists():
-            result["right_box_fraction"] = right_box_fraction(series, read_identity(identity_file))
+            result |= box_owner_fractions(series, read_identity(identity_file))
     if config.registration:
         result["registration"] = _registration(output_dir, transitions, data, config, bag.name)
     (output_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
@@ -153,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:5s} " + " ".join(f"{k}={_fmt(m[k])}" for k in
                                            ("rmse_x", "rmse_y", "rmse_2d", "sigma_x_mean", "nees_mean")))
         print(" ".join(f"{k}={_fmt(result.get(k))}" for k in (
-            "fused_to_wsn_rmse_2d", "wrong_assignment_fraction", "right_box_fraction")
+            "fused_to_wsn_rmse_2d", "wrong_assignment_fraction", "right_box_fraction",
+            "merged_box_fraction")
             if result.get(k) is not None)
             + f" integrity_resets={result['counts']['integrity_resets']}")
         for name, m in (result.get("registration") or {}).items():

@@ -22,6 +22,7 @@ from .filter.motion import position, position_covariance
 from .params import FusionConfig
 from .filter.live import LiveFusion
 from .filter.tracker import Estimate, RangeMeasurement
+from .sim.identity import people_in
 
 RANGE_TYPE = "sensor_msgs/msg/Range"
 DETECTIONS_TYPE = "sensor_msgs/msg/PointCloud2"
@@ -244,16 +245,20 @@ def wrong_assignment_fraction(series: dict[str, dict[str, list[Estimate]]],
     return wrong / len(used)
 
 
-def right_box_fraction(series: dict[str, dict[str, list[Estimate]]],
-                       identity: dict[tuple[float, str, float, float], str]) -> float | None:
-    """Share of camera updates that used the updated tag's own box, by the simulator's identity
-    of each box (module `identity`); a box over several people or unknown to it counts as wrong."""
-    used = [(tag, e) for tag, s in series.items() for e in s["fused"] if e.box is not None]
+def box_owner_fractions(series: dict[str, dict[str, list[Estimate]]],
+                        identity: dict[tuple[float, str, float, float], str]
+                        ) -> dict[str, float | None]:
+    """Shares of camera updates, by the simulator's identity of each box (module `identity`),
+    that used the updated tag's own box (`right_box_fraction`) and a box merged over the tag and
+    somebody else (`merged_box_fraction`: the tag is in it, its centre is not the tag's); a box
+    unknown to the identity counts as neither."""
+    used = [(tag, identity.get((e.stamp, e.camera_frame, e.box.u, e.box.v), ""))
+            for tag, s in series.items() for e in s["fused"] if e.box is not None]
     if not used:
-        return None
-    right = sum(identity.get((e.stamp, e.camera_frame, e.box.u, e.box.v)) == tag
-                for tag, e in used)
-    return right / len(used)
+        return {"right_box_fraction": None, "merged_box_fraction": None}
+    right = sum(person == tag for tag, person in used)
+    merged = sum(person != tag and tag in people_in(person) for tag, person in used)
+    return {"right_box_fraction": right / len(used), "merged_box_fraction": merged / len(used)}
 
 
 def _rms(values: np.ndarray) -> float:

@@ -18,6 +18,8 @@ import numpy as np
 
 from people_detector.detections import Box
 
+from .simulation import FALSE_POSITIVE
+
 HEADER = ("t", "frame_id", "u", "v", "person")
 IdentityKey = tuple[float, str, float, float]
 IdentityRow = tuple[float, str, float, float, str]
@@ -48,6 +50,14 @@ def read_identity(path: str | Path) -> dict[IdentityKey, str]:
             raise ValueError(f"{path}: not an identity CSV (header {','.join(HEADER)})")
         return {(float(t), frame_id, float(u), float(v)): person
                 for t, frame_id, u, v, person in reader}
+
+
+def people_in(person: str) -> tuple[str, ...]:
+    """The people one box is of, by its identity label: one, several for a merged box, none for
+    clutter."""
+    if person == FALSE_POSITIVE:
+        return ()
+    return tuple(person.removeprefix("merged:").split("+"))
 
 
 def _float32(value: float) -> float:
