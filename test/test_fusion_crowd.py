@@ -369,6 +369,16 @@ def test_no_box_is_taken_once_the_tags_ranges_have_stopped():
     assert unguarded.add_detections(11.5, [person_box(camera, 2.0, 5.0)], "camera_optical")
 
 
+def test_image_tracks_are_kept_only_for_binding():
+    """Linking boxes into image tracks was a quarter of the fusion's time on the hallway bags,
+    where nothing used the tracks (binding off by default)."""
+    for settings, kept in (({}, False), ({"camera.track_confirm_frames": 3}, True)):
+        config = build_config({**ANCHORS, **CAMERA, "tag_ids": ["tag"], **settings})
+        live = LiveFusion(config, camera_models(config, {}), reorder_window=0.0,
+                          time_jump=math.inf)
+        assert bool(live.box_trackers) == kept
+
+
 def _swap_walk(settings: dict, seed: int) -> tuple[float, float, float]:
     """Two people walk side by side away from the camera and swap sides, the tagged one passing
     behind the other (hidden from 3 to 5 s); returns the fused track's mean distance, from 6 s

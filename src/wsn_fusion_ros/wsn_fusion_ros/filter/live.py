@@ -63,8 +63,9 @@ class LiveFusion:
         self.wsn = {tag: TagTracker(wsn_config, None) for tag in config.tag_ids}
         self.fused = {tag: TagTracker(config, cameras, radio=self.wsn[tag])
                       for tag in config.tag_ids}
+        binding = config.camera is not None and config.camera.track_confirm_frames > 0
         self.box_trackers = ({spec.frame_id: BoxTracker(config.camera.track_max_gap)
-                              for spec in config.cameras} if config.camera else {})
+                              for spec in config.cameras} if binding else {})  # for binding only
         self.stamps = StampPolicy(config.max_future_s, config.max_age_s)
         self.max_range = config.max_range
         self.counts: Counter[str] = Counter()
