@@ -293,12 +293,14 @@ def measure(count: int, shards: int, cameras: int, seconds: float, env: dict, ou
                 raise RuntimeError(f"sender failed: {harness.error!r}")
             cpu = [(cpu_seconds(p.pid) - c) / wall for p, c in zip(procs, cpu0)]
             harness_cpu = (time.process_time() - me0) / wall
-            harness.diagnostics.clear()
-            drain0 = time.monotonic()  # until every shard's next diagnostics (it has drained)
-            while len(harness.diagnostics) < shards and time.monotonic() - drain0 < 120.0:
-                harness.executor.spin_once(timeout_sec=0.05)
+            # every shard has drained once it published diagnostics twice after the last send:
+            # the first may come within its reorder window (it left one range per tag unapplied)
+            drain0 = time.monotonic()
+            for _ in range(2):
+                harness.diagnostics.clear()
+                while len(harness.diagnostics) < shards and time.monotonic() - drain0 < 120.0:
+                    harness.executor.spin_once(timeout_sec=0.05)
             drain = time.monotonic() - drain0
-            harness.spin_for(1.0)
         finally:
             harness.close()
         for j, proc in enumerate(procs):
