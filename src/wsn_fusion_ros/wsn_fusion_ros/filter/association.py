@@ -18,7 +18,7 @@ from people_detector.detections import Box
 from . import ekf, integrity
 from .camera_measurement import prepare_boxes
 from .image_tracks import FrameTracks
-from .tracker import Estimate, TagTracker, observe_frame_of, radio_distance
+from .tracker import Estimate, TagTracker, observe_frame_of
 
 OUTSIDE_GATE = 1e12
 
@@ -38,10 +38,12 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     views = observe_frame_of([tracker for _, tracker in active], frame, frame_id, stamp)
     cost = np.full((len(active), len(boxes)), OUTSIDE_GATE)
     gated: list[set[int]] = []  # per row, the columns inside the tag's gate
+    candidates = []
     bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
     for row, (_, tracker) in enumerate(active):
         allowed = bindings[row].allowed(tracks) if bindings[row] else None
-        distances, columns = tracker.camera_candidates(*views[row], allowed)
+        candidates.append(tracker.camera_candidates(*views[row], allowed))
+        distances, columns = candidates[row].distances, candidates[row].indices
         gate = tracker.camera_gate(views[row][0].seen.dof)
         inside = ekf.passes_gate(distances, gate)
         cost[row, columns[inside]] = distances[inside]
@@ -61,7 +63,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
                 column = None
         if bindings[row] is not None and not bindings[row].observe(
                 tracks, None if column is None else tracks.ids[column],
-                0.0 if column is None else radio_distance(*views[row], cost[row, column], column)):
+                0.0 if column is None else candidates[row].radio_distance(column)):
             continue
         if column is not None:
             updates.append((tag, tracker.apply_camera(views[row][0], column, cost[row, column])))

@@ -4,7 +4,7 @@ In a crowd the camera's box can belong to somebody else. A fused filter that too
 confident in the wrong place and, gating against its own state, would then refuse the very ranges
 that contradict it. Three guards keep it honest, each against the WSN-only twin that sees the
 same ranges and no camera (so no box can pull it away):
-- a box is used only where the twin agrees it may be the tag (`boxes_agree_with_radio`);
+- a box is used only where the twin agrees it may be the tag (`radio_distances` inside a gate);
 - a frame whose best box has a rival of nearly the same likelihood gives no update (`ambiguous`),
   unless the rival is where the best box is, within the measurement noise (`distinct`): two
   people that one box could be either of give the same measurement;
@@ -35,16 +35,16 @@ def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.nd
     return float((c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / determinant)
 
 
-def boxes_agree_with_radio(twin_seen: BoxObservations, indices: np.ndarray, twin_P: np.ndarray,
-                           gate_1dof: float) -> np.ndarray:
-    """Which of a frame's boxes `indices` pass the camera gate around the twin's prediction: the
-    frame as the twin sees it (same measurement) and the twin's covariance."""
+def radio_distances(twin_seen: BoxObservations, indices: np.ndarray, twin_P: np.ndarray
+                    ) -> np.ndarray:
+    """Squared Mahalanobis distances of a frame's boxes `indices` from the twin's prediction:
+    the frame as the twin sees it (same measurement) and the twin's covariance; infinite for a
+    box the twin cannot use."""
     usable = twin_seen.problems[indices] == USABLE
-    agree = np.zeros(len(indices), dtype=bool)
+    d2 = np.full(len(indices), np.inf)
     if usable.any():
-        d2 = twin_seen.distances_squared(twin_P, indices[usable])
-        agree[usable] = ekf.passes_gate(d2, ekf.gate_for_dof(gate_1dof, twin_seen.dof))
-    return agree
+        d2[usable] = twin_seen.distances_squared(twin_P, indices[usable])
+    return d2
 
 
 def distinct(seen: BoxObservations, best: int, rivals: np.ndarray) -> np.ndarray:

@@ -187,11 +187,12 @@ class TagTracker:
         allowed = binding.allowed(tracks) if binding else None
         frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
         (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
-        chosen = self._unambiguous_best(view.seen, *self.camera_candidates(
-            view, twin, allowed, self.config.gate_camera_radio_chi2))
+        candidates = self.camera_candidates(view, twin, allowed,
+                                            self.config.gate_camera_radio_chi2)
+        chosen = self._unambiguous_best(view.seen, candidates.distances, candidates.indices)
         if binding is not None and not binding.observe(
                 tracks, None if chosen is None else tracks.ids[chosen[1]],
-                0.0 if chosen is None else radio_distance(view, twin, *chosen)):
+                0.0 if chosen is None else candidates.radio_distance(chosen[1])):
             return None
         return None if chosen is None else self.apply_camera(view, chosen[1], chosen[0])
 
@@ -248,11 +249,10 @@ class TagTracker:
 
     def camera_candidates(self, view: CameraView, twin: CameraView | None,
                           allowed: Sequence[bool] | None = None, radio_gate_1dof: float = 0.0
-                          ) -> tuple[np.ndarray, np.ndarray]:
-        """(squared Mahalanobis distances, box indices) of the usable boxes of a camera frame (of
-        the `allowed` ones, if given) in this filter's `view` of it (observe_frame_of); with its
-        radio `twin`'s view, only the boxes that pass the gate `radio_gate_1dof` (0: the camera
-        gate) around the twin too."""
+                          ) -> Candidates:
+        """The usable boxes of a camera frame (of the `allowed` ones, if given) in this filter's
+        `view` of it (observe_frame_of); with its radio `twin`'s view, only the boxes that pass
+        the gate `radio_gate_1dof` (0: the camera gate) around the twin too."""
         seen = view.seen
         offered = (np.ones(len(seen.problems), dtype=bool) if allowed is None
                    else np.asarray(allowed, dtype=bool))
@@ -261,14 +261,17 @@ class TagTracker:
             if problem != USABLE and count:
                 self.counts[f"rejected_detections.{PROBLEMS[problem]}"] += int(count)
         indices = np.flatnonzero(offered & (seen.problems == USABLE))
+        radio = None
         if twin is not None and len(indices):
-            agree = integrity.boxes_agree_with_radio(
-                twin.seen, indices, twin.prior.P, radio_gate_1dof or self.config.gate_camera_chi2)
+            radio = integrity.radio_distances(twin.seen, indices, twin.prior.P)
+            agree = ekf.passes_gate(radio, ekf.gate_for_dof(
+                radio_gate_1dof or self.config.gate_camera_chi2, twin.seen.dof))
+            agree &= np.isfinite(radio)
             self.counts["rejected_detections.radio_disagrees"] += int(len(agree) - agree.sum())
-            indices = indices[agree]
-        if not len(indices):
-            return np.zeros(0), indices
-        return seen.distances_squared(view.prior.P, indices), indices
+            indices, radio = indices[agree], radio[agree]
+        distances = (seen.distances_squared(view.prior.P, indices) if len(indices)
+                     else np.zeros(0))
+        return Candidates(distances, indices, (distances if radio is None else radio) / seen.dof)
 
     def camera_gate(self, dof: int) -> float:
         """Chi-square gate for a camera measurement's degrees of freedom (same tail probability)."""
@@ -426,7 +429,8 @@ class TagTracker:
             frame_id, boxes = self.pending_boxes
             frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
             (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
-            chosen = self._unambiguous_best(view.seen, *self.camera_candidates(view, twin))
+            candidates = self.camera_candidates(view, twin)
+            chosen = self._unambiguous_best(view.seen, candidates.distances, candidates.indices)
             observation = None if chosen is None else view.seen.observation(chosen[1])
             self.pending_boxes = None
         if observation is None:
@@ -448,13 +452,19 @@ class TagTracker:
         return Estimate(self.stamp, self.x, self.P, True, observation.box, observation.camera_frame)
 
 
-def radio_distance(view: CameraView, twin: CameraView | None, distance_squared: float,
-                   index: int) -> float:
-    """Box `index`'s squared Mahalanobis distance per degree of freedom from the radio twin's
-    prediction (from the filter's own, `distance_squared`, without a twin)."""
-    if twin is not None:
-        distance_squared = float(twin.seen.distances_squared(twin.prior.P, np.array([index]))[0])
-    return distance_squared / view.seen.dof
+class Candidates(NamedTuple):
+    """The boxes of a frame a tag may use (`indices`), with their squared Mahalanobis distances
+    from its prediction, and per degree of freedom from its radio twin's (the filter's own
+    without a twin)."""
+
+    distances: np.ndarray
+    indices: np.ndarray
+    radio: np.ndarray
+
+    def radio_distance(self, index: int) -> float:
+        """Box `index`'s squared distance per degree of freedom from the radio twin's prediction
+        (the evidence image-track binding asks for)."""
+        return float(self.radio[np.flatnonzero(self.indices == index)[0]])
 
 
 def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id: str,
