@@ -99,8 +99,9 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "person's box to its tag (0: gate_camera_chi2)", _non_negative),
     ParamSpec("integrity_chi2", float, 20.0, "the camera may only help: the fused position must "
               "stay within this chi-square (2 dof) of the radio-only twin's, else it takes the "
-              "twin's state; boxes must pass the camera gate around the twin too, and ranges are "
-              "gated by the twin (0 disables these guards)", _non_negative),
+              "twin's state; boxes must pass a gate around the twin too "
+              "(gate_camera_radio_chi2), and ranges are gated by the twin (0 disables these "
+              "guards)", _non_negative),
     ParamSpec("integrity_holdoff", float, 2.0, "seconds the camera is ignored after the fused "
               "filter was reset to its radio-only twin", _non_negative),
     ParamSpec("integrity_radio_silence", float, 0.0, "seconds (stamp time) after a tag's last "
