@@ -125,3 +125,48 @@ def test_ctrl_c_exits_cleanly(exe, args, tmp_path):
     proc.send_signal(signal.SIGINT)
     _, rest = proc.communicate(timeout=20)
     assert "[INFO]" in started and proc.returncode == 0 and "Traceback" not in rest
+
+
+RACE = """
+import rclpy
+import rclpy.executors
+from rclpy.node import Node
+from rclpy.task import Future
+
+real_wait_set = rclpy.executors._rclpy.WaitSet
+
+
+def signalled_wait_set(*args, **kwargs):  # SIGINT lands between the executor's ok() check and
+    rclpy.try_shutdown()  # its wait set: rclpy's handler shuts the context down first
+    return real_wait_set(*args, **kwargs)
+
+
+rclpy.executors._rclpy.WaitSet = signalled_wait_set
+if "{helper}" == "run_node":
+    from people_detector.cli import run_node
+
+    def make_node():
+        node = Node("raced")
+        node.done = Future()
+        return node
+
+    raise SystemExit(run_node("raced", "a node", make_node, {{}}, ["raced"]))
+if "{helper}" == "ranging_driver":
+    from wsn_ranging_driver.driver_node import main
+
+    raise SystemExit(main(["--ros-args", "-p", "port:=loop://"]))
+from wsn_fusion_ros.cli import spin_until_stopped
+
+rclpy.init()
+spin_until_stopped(Node("raced"))
+"""
+
+
+@pytest.mark.parametrize("helper", ["run_node", "spin_until_stopped", "ranging_driver"])
+def test_a_signal_racing_the_executors_wait_set_still_exits_cleanly(helper):
+    """rcl refuses the wait set of a context the signal has just shut down (RCLError, a
+    RuntimeError): that is the stop, not a crash (it failed test_ctrl_c_exits_cleanly about once
+    in 150 runs on a loaded machine)."""
+    done = subprocess.run([sys.executable, "-c", RACE.format(helper=helper)], capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr[-2000:]

@@ -52,6 +52,9 @@ def run_node(program: str, description: str, make_node: Callable[[], Any], param
         fail(program, str(exc))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:  # rcl's error when a signal shut the context down mid-spin (its wait
+        if rclpy.ok():  # set refused): that is the stop
+            raise
     finally:
         executor.shutdown()  # before rclpy shuts down, or the executor's clean-up fails at exit
         if node is not None:

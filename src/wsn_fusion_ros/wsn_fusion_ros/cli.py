@@ -65,8 +65,12 @@ def params_file_problem(argv: Sequence[str]) -> str | None:
 
 
 def spin_until_stopped(node: Node) -> None:
-    """Spin until Ctrl-C (SIGINT) or SIGTERM; rclpy 7.1 raises ExternalShutdownException too."""
+    """Spin until Ctrl-C (SIGINT) or SIGTERM; rclpy 7.1 raises ExternalShutdownException too, and
+    rcl's error (RuntimeError) when the signal shut the context down while a wait set was made."""
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise

@@ -199,6 +199,9 @@ def _run() -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:  # rcl's error when a signal shut the context down mid-spin: the stop
+        if rclpy.ok():
+            raise
     finally:
         node.close()
         node.destroy_node()
