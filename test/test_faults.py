@@ -60,9 +60,12 @@ def test_detector_killed_and_restarted_fusion_goes_on_and_the_camera_comes_back(
         again = stack.enter_context(process(follower_args, env, tmp_path / "detector2.log"))
         wait_for_output(again, tmp_path / "detector2.log", "READY")
         assert player.wait(60) == 0
+        ended = time.monotonic()  # the bag's last range: after it the output is predict-only
     received = json.loads((tmp_path / "received.json").read_text())
     before, down = poses_between(received, 0, killed), poses_between(received, killed + 1.0, restarted)
-    after = poses_between(received, restarted + 2.0, np.inf)
+    # up to the last range, not the shutdown's tail: on a loaded machine (CI) the processes took
+    # seconds to stop, predict-only poses kept coming and sigma x grew to 15 m among them
+    after = poses_between(received, restarted + 2.0, ended)
     assert len(down) > 20 * (DOWN_S - 1.0)  # ranges keep coming: a fused pose for each
     assert len(after) > 50
     # sigma x across the hallway grows without the camera and drops again once it is back
