@@ -1,9 +1,9 @@
 """What the standing fit (filter/standing.py) adds per range to the live loop with registration.
 
 python bench/bench_standing.py [BAG PARAMS] [--ranges N]: the ranges of a tram_stop bag (cameras
-left out; without BAG, tram_stop seed 1 simulated into a temporary folder) through LiveFusion with `registration.standing_alarm` at its default and at 0 (off),
-alternating, best of five runs each; prints a Markdown section with microseconds per range and
-the ratio. Both sides run in this process on the same ranges, so a busy machine slows both alike.
+left out; without BAG, tram_stop seed 1 simulated into a temporary folder) through LiveFusion
+with `registration.standing_alarm` at its default and at 0 (off), alternating, best of five runs
+each; prints a Markdown section with microseconds per range and the ratio. Both sides run in this process on the same ranges, so a busy machine slows both alike.
 """
 from __future__ import annotations
 

@@ -71,4 +71,3 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         if row not in assigned:
             tracker.counts["rejected_detections.unassigned"] += 1
     return updates
-

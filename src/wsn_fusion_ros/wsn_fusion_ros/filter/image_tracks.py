@@ -198,9 +198,8 @@ class TrackBinding:
         self._contested = {t for t in self._contested if t in tracks.live}
         own = self._last_chosen if self.track is None else self.track
         self._contested |= {t for t, met in tracks.met.items() if own is not None and own in met}
-        if self.track is not None:
-            if self.track in tracks.live:
-                return [t == self.track for t in tracks.ids]
+        if self.track is not None and self.track in tracks.live:
+            return [t == self.track for t in tracks.ids]
         lone = len(self._contested.intersection(tracks.ids)) < 2
         allowed = [not (lone and t in self._contested) for t in tracks.ids]
         if refused := allowed.count(False):

@@ -189,7 +189,7 @@ class TagTracker:
         (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
         candidates = self.camera_candidates(view, twin, allowed,
                                             self.config.gate_camera_radio_chi2)
-        chosen = self._unambiguous_best(view.seen, candidates.distances, candidates.indices)
+        chosen = self._unambiguous_best(view.seen, candidates)
         if binding is not None and not binding.observe(
                 tracks, None if chosen is None else tracks.ids[chosen[1]],
                 0.0 if chosen is None else candidates.radio_distance(chosen[1])):
@@ -208,10 +208,11 @@ class TagTracker:
                                                    camera.track_unbound_chi2, self.counts)
         return self.bindings[frame_id]
 
-    def _unambiguous_best(self, seen: BoxObservations, distances: np.ndarray, indices: np.ndarray
+    def _unambiguous_best(self, seen: BoxObservations, candidates: Candidates
                           ) -> tuple[float, int] | None:
         """(squared distance, box index) of the candidate nearest the prediction, unless a rival
         inside the gate is nearly as near."""
+        distances, indices = candidates.distances, candidates.indices
         if not len(indices):
             return None
         order = np.argsort(distances, kind="stable")
@@ -429,8 +430,7 @@ class TagTracker:
             frame_id, boxes = self.pending_boxes
             frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
             (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
-            candidates = self.camera_candidates(view, twin)
-            chosen = self._unambiguous_best(view.seen, candidates.distances, candidates.indices)
+            chosen = self._unambiguous_best(view.seen, self.camera_candidates(view, twin))
             observation = None if chosen is None else view.seen.observation(chosen[1])
             self.pending_boxes = None
         if observation is None:
