@@ -255,6 +255,30 @@ def test_a_rival_box_where_the_best_one_is_does_not_make_the_frame_ambiguous():
     assert fused.counts["rejected_detections.ambiguous"] == 1
 
 
+def test_a_binding_goes_on_through_a_meeting_that_left_everyone_in_view():
+    """Two people side by side: their boxes are so close that every frame both tracks end and
+    two new ones start. Nobody is hidden, so the bound tag follows the box the radio picks,
+    without binding anew (which took `confirm_frames` frames each time, i.e. never); where one
+    box came out of the meeting the binding ends and that box's track is not taken alone."""
+    binding = TrackBinding(confirm_frames=2, release_misses=3)
+    pair = FrameTracks([1, 2], frozenset({1, 2}))
+    binding.observe(pair, 1)
+    assert binding.observe(pair, 1) and binding.track == 1
+    for new in range(3, 9, 2):
+        swapped = FrameTracks([new, new + 1], frozenset({new, new + 1}),
+                              {new: frozenset({new - 2, new - 1}),
+                               new + 1: frozenset({new - 2, new - 1})})
+        assert swapped.successors(new - 2) == {new, new + 1}
+        assert binding.allowed(swapped) == [True, True]
+        assert binding.observe(swapped, new + 1) and binding.track == new + 1
+        binding.observe(FrameTracks([new, new + 1], frozenset({new, new + 1})), new + 1)
+    assert binding.counts["camera_tracks.followed"] == 3
+    merged = FrameTracks([20], frozenset({20}), {20: frozenset({7, 8})})
+    assert merged.successors(8) == frozenset()
+    assert binding.allowed(merged) == [False]
+    assert not binding.observe(merged, None) and binding.track is None
+
+
 def test_binding_waits_out_a_missed_person_instead_of_taking_the_neighbour():
     binding = TrackBinding(confirm_frames=2, release_misses=2)
     both = FrameTracks([1, 2], frozenset({1, 2}))

@@ -10,7 +10,9 @@ continue and starts a new one, so no stale copy lingers to spoil the next frames
 only the boxes of the one track it is bound to (`TrackBinding`): bound after the same track was
 its best, unambiguous box in `confirm_frames` frames in a row close to the radio's estimate,
 released when that track ends, its box fails the gates in `release_misses` frames in a row or
-its boxes leave the radio's estimate. A frame without the bound track's box gives no camera
+its boxes leave the radio's estimate; where it ended in a meeting that as many boxes left as
+tracks entered (people side by side, all in view), the binding goes on with the one the tag
+chose. A frame without the bound track's box gives no camera
 update, whatever else is in view.
 """
 from __future__ import annotations
@@ -41,6 +43,14 @@ class FrameTracks(NamedTuple):
     ids: list[int]
     live: frozenset[int]
     met: dict[int, frozenset[int]] = {}
+
+    def successors(self, track: int) -> frozenset[int]:
+        """The tracks started this frame where `track` ended, when as many boxes came out of
+        that meeting as tracks went in: nobody was hidden or merged, only which box is whose is
+        unsure. Empty when `track` did not end so, or a box was lost."""
+        new = frozenset(t for t, ended in self.met.items() if track in ended)
+        went_in = frozenset().union(*(self.met[t] for t in new))
+        return new if len(new) >= len(went_in) else frozenset()
 
 
 @dataclass
@@ -193,11 +203,13 @@ class TrackBinding:
 
     def allowed(self, tracks: FrameTracks) -> list[bool]:
         """Which boxes of a frame the tag may use: the bound track's; while unbound, any but the
-        one track left where the tag's bound track met another person (the tag may be hidden
-        behind that person) unless another such track is in view too."""
+        one track left where the tag's bound track met another person and fewer boxes came out
+        than went in (the tag may be hidden behind that person) unless another such track is in
+        view too."""
         self._contested = {t for t in self._contested if t in tracks.live}
         own = self._last_chosen if self.track is None else self.track
-        self._contested |= {t for t, met in tracks.met.items() if own is not None and own in met}
+        if own is not None and not tracks.successors(own):
+            self._contested |= {t for t, met in tracks.met.items() if own in met}
         if self.track is not None and self.track in tracks.live:
             return [t == self.track for t in tracks.ids]
         lone = len(self._contested.intersection(tracks.ids)) < 2
@@ -213,10 +225,14 @@ class TrackBinding:
         from the radio twin. Returns True when the tag may be updated with that box now (bound
         to it). A frame without the bound track's box (its person missed) neither counts nor
         binds."""
-        if self.track is not None:
-            if self.track not in tracks.live:
+        if self.track is not None and self.track not in tracks.live:
+            if chosen is not None and chosen in tracks.successors(self.track):
+                self.track = chosen  # the people are all in view: the radio tells which is whose
+                self.counts["camera_tracks.followed"] += 1
+            else:
                 self._release()
-            elif self.track not in tracks.ids:
+        if self.track is not None:
+            if self.track not in tracks.ids:
                 return False
             elif chosen == self.track:
                 self._evidence.append(radio_distance)
