@@ -59,8 +59,9 @@ def _two_tags():
                            "camera.position": [2.0, -1.0, 1.0],
                            "camera.orientation": [0.7071068, 0.0, 0.0, -0.7071068],
                            "camera.measurement": "pixel", "camera.box_centre_height": 1.0,
-                           # 4-element motion states are set below: no range error states
-                           "range_errors.bias": "none", "range_errors.correlated_sigma": 0.0})
+                           # 4-element motion states are set below: no range error states,
+                           "range_errors.bias": "none", "range_errors.correlated_sigma": 0.0,
+                           "camera.lever_arm_sigma": 0.0})  # nor lever-arm states
     cameras = camera_models(config, {})
     camera = cameras["camera_optical"]
     trackers = {}

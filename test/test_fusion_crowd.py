@@ -26,12 +26,13 @@ CAMERA = {"camera.position": [2.0, -1.0, 1.0], "camera.orientation": [0.7071068,
           "camera.measurement": "pixel", "camera.box_centre_height": 1.0}
 
 # these tests set 4-element motion states by hand: white ranges, no range error states
-WHITE_RANGES = {"range_errors.bias": "none", "range_errors.correlated_sigma": 0.0}
+MOTION_ONLY = {"range_errors.bias": "none", "range_errors.correlated_sigma": 0.0,  # states are
+               "camera.lever_arm_sigma": 0.0}  # (x, vx, y, vy), some set by hand below
 
 
 def twins(**settings):
     """A fused tracker and its radio-only twin, both started at (2, 5) with the same state."""
-    config = build_config({**ANCHORS, **CAMERA, **WHITE_RANGES, "start": "fixed",
+    config = build_config({**ANCHORS, **CAMERA, **MOTION_ONLY, "start": "fixed",
                            "initial_position": [2.0, 5.0], **settings})
     twin = TagTracker(dataclasses.replace(config, camera=None), None)
     fused = TagTracker(config, camera_models(config, {}), radio=twin)
@@ -326,7 +327,7 @@ def test_the_detectors_mean_centre_offset_is_taken_off_the_box():
 
 def test_crowd_bag_fused_no_worse_than_radio_and_scored_by_identity(tmp_path):
     result = evaluate(ROOT / "bags" / "crowd", ROOT / "bags" / "crowd.yaml", tmp_path)
-    assert result["fused_to_wsn_rmse_2d"] <= 0.88  # 0.84 measured; 0.95 before the evidence
+    assert result["fused_to_wsn_rmse_2d"] <= 0.88  # 0.82 measured; 0.95 before the evidence
     assert result["right_box_fraction"] >= 0.95
     assert 0.0 < result["merged_box_fraction"] <= 1.0 - result["right_box_fraction"]
     assert result["counts"]["camera_tracks"]["bound"] > 0

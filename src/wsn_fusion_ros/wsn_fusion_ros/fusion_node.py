@@ -334,6 +334,8 @@ class FusionNode(Node):
                 values["sigma_x_m"] = f"{tracker.P[0, 0] ** 0.5:.3f}"
                 values["sigma_y_m"] = f"{tracker.P[2, 2] ** 0.5:.3f}"
             values.update(_range_error_values(self.fusion.wsn[tag_id].range_errors()))
+            values.update({f"lever_arm_{key}": f"{value:.3f}"
+                           for key, value in tracker.lever_arm().items()})
             status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
             array_msg.status.append(status)
         self.diagnostics_pub.publish(array_msg)

@@ -177,7 +177,14 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("camera.box_centre_bias", list, [0.0, 0.0], "the detector's mean box-centre offset "
               "(right, down) in units of the box height, taken off every box centre", length=2),
     ParamSpec("camera.sigma_tag_offset", float, 0.15, "image_plane and pixel measurements: spread "
-              "of the tag around the body centre (hand vs body), m", _positive),
+              "of the tag around the body centre (hand vs body), m; with the offset learned "
+              "(lever_arm_sigma), only while standing", _positive),
+    ParamSpec("camera.lever_arm_sigma", float, 0.07, "pixel measurement, sequential mode: prior "
+              "standard deviation (m) of the tag's offset from the body centre, ahead and to the "
+              "left of the walking direction, learned per tag while it walks (0: not learned)",
+              _non_negative),
+    ParamSpec("camera.lever_arm_sway", float, 0.15, "with lever_arm_sigma: spread (m) of the "
+              "tag around its learned offset while walking (a swinging hand)", _positive),
     # registration (module registration): zones are registration.zones.<name>: [x1, y1, ...]
     ParamSpec("registration.interior", list, ["interior"], "names of the registration.zones "
               "that make up the vehicle interior (registration is on once a zone is given)"),
@@ -253,6 +260,8 @@ class CameraConfig:
     track_evidence_chi2: float = 1.5
     track_unbound_chi2: float = 0.0
     track_max_gap: float = 1.0
+    lever_arm_sigma: float = 0.07
+    lever_arm_sway: float = 0.15
 
 @dataclass(frozen=True)
 class RangeErrorConfig:

@@ -7,8 +7,9 @@ and the fixed sigma_obj of Eq. 22 (a camera looking along world y, as in the pap
 camera pose); its variance grows with depth, (sigma_px * lambda / f)^2 plus the tag's offset from
 the body.
 `pixel`: the undistorted box centre (u, v) itself, against the projection of the predicted body
-centre, with the projection's Jacobian: for a tilted camera v carries depth, which tells apart
-people lined up along the camera's axis.
+centre (the tag less its learned offset from the body, module lever_arm), with the projection's
+Jacobian: for a tilted camera v carries depth, which tells apart people lined up along the
+camera's axis.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from people_detector.detections import Box
 
-from . import ekf
+from . import ekf, lever_arm
 from .camera import CameraModel
 from ..params import CameraConfig
 from .ranges import tag_point
@@ -95,10 +96,11 @@ class BoxObservations(NamedTuple):
 
 
 def observe_frame(frame: FrameBoxes, states: np.ndarray, camera: CameraModel,
-                  config: CameraConfig, tag_height: float, camera_frame: str = ""
-                  ) -> list[BoxObservations]:
+                  config: CameraConfig, tag_height: float, camera_frame: str = "",
+                  lever: lever_arm.LeverArm | None = None) -> list[BoxObservations]:
     """Each box of a frame as an observation given each of several predicted states (rows of
-    `states`, one per tag), computed for all the tags at once."""
+    `states`, one per tag), computed for all the tags at once; `lever`: where the states keep
+    the tag's offset from the body, if they do (module lever_arm; pixel measurement only)."""
     count, size = states.shape
     dof = 2 if config.measurement == "pixel" else 1
     tags = np.column_stack([states[:, 0], states[:, 2], np.full(count, tag_height)])
@@ -112,12 +114,17 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, camera: CameraModel,
     problems[:, frame.scores < config.min_score] = LOW_SCORE
     H = np.zeros((count, dof, size))
     if config.measurement == "pixel":
-        body = np.column_stack([states[:, 0], states[:, 2],
-                                np.full(count, config.box_centre_height)])
+        tags_xy = states[:, POSITION_COLUMNS]
+        body_xy = tags_xy if lever is None else lever.bodies(states)
+        body = np.column_stack([body_xy, np.full(count, config.box_centre_height)])
         predicted, _ = camera.project(body)
         J = camera.projection_jacobian(body)[:, :, :2]
         H[:, :, POSITION_COLUMNS] = J
-        offset = J @ J.transpose(0, 2, 1) * config.sigma_tag_offset**2
+        spread = np.full(count, config.sigma_tag_offset)
+        if lever is not None:
+            H[:, :, lever.column:lever.column + 2] = J @ lever.frames
+            spread[lever.walking] = config.lever_arm_sway
+        offset = J @ J.transpose(0, 2, 1) * (spread**2)[:, None, None]
         R = np.eye(2) * config.sigma_pixels**2 + offset
         innovations = frame.pixels[None, :, :] - predicted[:, None, :]
     else:

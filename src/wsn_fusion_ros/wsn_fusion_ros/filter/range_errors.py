@@ -26,6 +26,7 @@ from typing import Iterable
 import numpy as np
 
 from ..params import RangeErrorConfig
+from . import lever_arm
 from .motion import STATE_DIM
 
 NO_COLUMNS = np.zeros(0, dtype=np.int64)
@@ -34,9 +35,12 @@ NO_COLUMNS = np.zeros(0, dtype=np.int64)
 class ErrorStates:
     """The layout of the range error states after the motion state: the bias state(s) (`bias`:
     one `common` to all anchors, one `per_anchor`, or `none`) and, with `correlated_sigma` > 0,
-    one correlated-error state per anchor. `columns[anchor]` are the states its ranges include."""
+    one correlated-error state per anchor. `columns[anchor]` are the states its ranges include.
+    With `lever_sigma` > 0 (m, their prior sigma) the two lever-arm states of module lever_arm
+    follow, which no range includes (`lever`: the first one's column)."""
 
-    def __init__(self, config: RangeErrorConfig | None, anchor_ids: Iterable[str]) -> None:
+    def __init__(self, config: RangeErrorConfig | None, anchor_ids: Iterable[str],
+                 lever_sigma: float = 0.0) -> None:
         anchors = list(anchor_ids)
         states: list[tuple[float, float, float]] = []  # (decay rate 1/s, noise, prior variance)
         columns: dict[str, list[int]] = {anchor: [] for anchor in anchors}
@@ -56,6 +60,10 @@ class ErrorStates:
                 correlated.append(STATE_DIM + len(states))
                 states.append((1.0 / config.correlated_time, config.correlated_sigma**2,
                                config.correlated_sigma**2))
+        self.lever: int | None = None  # first of the two lever-arm states (module lever_arm)
+        if lever_sigma > 0.0:
+            self.lever = STATE_DIM + len(states)
+            states += [(0.0, lever_arm.WALK, lever_sigma**2)] * 2
         self.columns = {anchor: np.array(cols, dtype=np.int64) for anchor, cols in columns.items()}
         self.shared_columns = np.array([*range(STATE_DIM), *correlated], dtype=np.int64)
         table = np.array(states, dtype=float).reshape(-1, 3)
@@ -66,11 +74,18 @@ class ErrorStates:
              ) -> tuple[np.ndarray, np.ndarray]:
         """A state of the `other` layout (with the same anchors) in this one: the motion and
         correlated-error states, which both layouts have; a bias state only `other` has is left
-        out (a fused filter takes its twin's state without the twin's biases)."""
+        out (a fused filter takes its twin's state without the twin's biases), lever-arm states
+        only this one has start again from their prior."""
         if self.bias != "none":
             raise ValueError("a layout with bias states cannot take another's state")
         theirs = other.shared_columns
-        return x[theirs], P[np.ix_(theirs, theirs)]
+        x, P = x[theirs], P[np.ix_(theirs, theirs)]
+        if self.lever is None:
+            return x, P
+        prior = self.prior_variance[self.lever - STATE_DIM:]
+        full = np.zeros((len(x) + len(prior),) * 2)
+        full[:len(x), :len(x)], full[len(x):, len(x):] = P, np.diag(prior)
+        return np.concatenate([x, np.zeros(len(prior))]), full
 
     @property
     def dim(self) -> int:

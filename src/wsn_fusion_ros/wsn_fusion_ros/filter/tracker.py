@@ -21,7 +21,7 @@ from numba import njit
 
 from people_detector.detections import Box
 
-from . import ekf, integrity, motion
+from . import ekf, integrity, lever_arm, motion
 from .camera import CameraModel
 from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObservation, FrameBoxes,
                                  observe_frame, prepare_boxes)
@@ -110,7 +110,9 @@ class TagTracker:
         errors = config.range_errors if sequential else None
         if errors is not None and self.radio is not None:  # the twin learns the biases: a
             errors = dataclasses.replace(errors, bias="none")  # camera cannot bend them
-        self.errors = ErrorStates(errors, self.anchors)
+        lever = (config.camera.lever_arm_sigma if self.cameras and sequential
+                 and config.camera.measurement == "pixel" else 0.0)
+        self.errors = ErrorStates(errors, self.anchors, lever)
         self.noise = NoiseLearner(config.range_errors.noise_window if sequential else 0,
                                   config.range_errors.min_sigma if sequential else 0.0)
         self.huber_k = config.range_errors.excess_huber_k if sequential else 0.0
@@ -343,6 +345,16 @@ class TagTracker:
             learned[anchor]["noise_sigma_m"] = sigma
         return {anchor: values for anchor, values in learned.items() if values}
 
+    def lever_arm(self) -> dict[str, float]:
+        """The learned offset of the body centre from the tag (module lever_arm), m: `ahead_m`,
+        `left_m` and their `..._sigma_m`; empty without lever-arm states or before the start."""
+        column = self.errors.lever
+        if column is None or not self.initialised:
+            return {}
+        sigmas = np.sqrt(np.diag(self.P)[column:column + 2])
+        return {"ahead_m": float(self.x[column]), "left_m": float(self.x[column + 1]),
+                "ahead_sigma_m": float(sigmas[0]), "left_sigma_m": float(sigmas[1])}
+
     def _try_start(self, stamp: float) -> Estimate | None:
         """Start-up: fixed position, or least-squares multilateration over the first ranges.
 
@@ -475,16 +487,19 @@ def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id
     first = trackers[0]
     camera, settings, height = first.cameras[frame_id], first.config.camera, first.config.tag_height
 
-    def views(priors: list[Estimate]) -> list[CameraView]:
-        seen = observe_frame(frame, np.stack([e.x for e in priors]), camera, settings, height,
-                             frame_id)
+    def views(priors: list[Estimate], lever_column: int | None) -> list[CameraView]:
+        states = np.stack([e.x for e in priors])
+        lever = None if lever_column is None else lever_arm.LeverArm.of(
+            lever_column, states, np.stack([e.P for e in priors]))
+        seen = observe_frame(frame, states, camera, settings, height, frame_id, lever)
         return [CameraView(s, e) for s, e in zip(seen, priors)]
 
-    fused = views([t.predicted(stamp) for t in trackers])
+    fused = views([t.predicted(stamp) for t in trackers], first.errors.lever)
     guarded = [k for k, t in enumerate(trackers) if t.radio is not None and t.radio.initialised]
     twins: list[CameraView | None] = [None] * len(trackers)
     if guarded:
-        for k, view in zip(guarded, views([trackers[k].radio.predicted(stamp) for k in guarded])):
+        for k, view in zip(guarded, views([trackers[k].radio.predicted(stamp) for k in guarded],
+                                          None)):
             twins[k] = view
     return list(zip(fused, twins))
 
