@@ -114,8 +114,7 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, camera: CameraModel,
     problems[:, frame.scores < config.min_score] = LOW_SCORE
     H = np.zeros((count, dof, size))
     if config.measurement == "pixel":
-        tags_xy = states[:, POSITION_COLUMNS]
-        body_xy = tags_xy if lever is None else lever.bodies(states)
+        body_xy = states[:, POSITION_COLUMNS] if lever is None else lever.bodies(states)
         body = np.column_stack([body_xy, np.full(count, config.box_centre_height)])
         predicted, _ = camera.project(body)
         J = camera.projection_jacobian(body)[:, :, :2]
