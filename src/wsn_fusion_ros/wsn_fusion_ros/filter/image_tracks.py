@@ -48,9 +48,14 @@ class FrameTracks(NamedTuple):
         """The tracks started this frame where `track` ended, when as many boxes came out of
         that meeting as tracks went in: nobody was hidden or merged, only which box is whose is
         unsure. Empty when `track` did not end so, or a box was lost."""
-        new = frozenset(t for t, ended in self.met.items() if track in ended)
-        went_in = frozenset().union(*(self.met[t] for t in new))
-        return new if len(new) >= len(went_in) else frozenset()
+        return _all_in_view(self.met, [t for t, ended in self.met.items() if track in ended])
+
+
+def _all_in_view(met: dict[int, frozenset[int]], new: list[int]) -> frozenset[int]:
+    """The tracks `new` started where one track ended, if at least as many as the tracks that
+    ended there (`met`: FrameTracks.met); else none."""
+    went_in = set().union(*(met[t] for t in new))
+    return frozenset(new) if len(new) >= len(went_in) else frozenset()
 
 
 @dataclass
@@ -208,8 +213,9 @@ class TrackBinding:
         view too."""
         self._contested = {t for t in self._contested if t in tracks.live}
         own = self._last_chosen if self.track is None else self.track
-        if own is not None and not tracks.successors(own):
-            self._contested |= {t for t, met in tracks.met.items() if own in met}
+        ended_here = [t for t, met in tracks.met.items() if own in met] if own is not None else []
+        if ended_here and not _all_in_view(tracks.met, ended_here):
+            self._contested.update(ended_here)
         if self.track is not None and self.track in tracks.live:
             return [t == self.track for t in tracks.ids]
         lone = len(self._contested.intersection(tracks.ids)) < 2
