@@ -12,8 +12,7 @@ its best, unambiguous box in `confirm_frames` frames in a row close to the radio
 released when that track ends, its box fails the gates in `release_misses` frames in a row or
 its boxes leave the radio's estimate; where it ended in a meeting that as many boxes left as
 tracks entered (people side by side, all in view), the binding goes on with the one the tag
-chose. A frame without the bound track's box gives no camera
-update, whatever else is in view.
+chose. A frame without the bound track's box gives no camera update, whatever else is in view.
 """
 from __future__ import annotations
 
