@@ -24,6 +24,7 @@ from __future__ import annotations
 from typing import Iterable
 
 import numpy as np
+from scipy.linalg import block_diag
 
 from ..params import RangeErrorConfig
 from . import lever_arm
@@ -83,9 +84,7 @@ class ErrorStates:
         if self.lever is None:
             return x, P
         prior = self.prior_variance[self.lever - STATE_DIM:]
-        full = np.zeros((len(x) + len(prior),) * 2)
-        full[:len(x), :len(x)], full[len(x):, len(x):] = P, np.diag(prior)
-        return np.concatenate([x, np.zeros(len(prior))]), full
+        return np.concatenate([x, np.zeros(len(prior))]), block_diag(P, np.diag(prior))
 
     @property
     def dim(self) -> int:
