@@ -140,7 +140,7 @@ def test_a_frame_seen_by_several_tags_at_once_is_each_box_seen_by_each_tag(measu
                               rng.uniform(3.0, 12.0, 5), rng.normal(0, 1, 5)])
     states[3, 2] = -4.0  # behind the camera
     frame = prepare_boxes(boxes, camera, config)
-    seen = observe_frame(frame, states, camera, config, 1.0, "cam")
+    seen = observe_frame(frame, states, np.zeros((5, 4, 4)), camera, config, 1.0, "cam")
     found = {PROBLEMS[p] for observed in seen for p in observed.problems}
     assert found == set(PROBLEMS)  # usable pairs and every reason are exercised
     for x, observed in zip(states, seen):
@@ -173,13 +173,23 @@ def test_a_frame_seen_by_several_tags_at_once_is_each_box_seen_by_each_tag(measu
             assert np.allclose(single.R, observed.R) and single.camera_frame == "cam"
 
 
-def test_mahalanobis_distances_of_a_frame_are_each_boxes_own():
-    camera, config = tilted(), _config("pixel")
+def test_mahalanobis_distances_of_a_frame_are_each_boxes_own_for_each_tag():
+    """The batched distances of observe_frame against Eq. 3 and y^T S^-1 y tag by tag, for a 2-dof
+    pixel and a 1-dof measurement."""
+    camera = tilted()
     boxes = [_box_at(camera, [x, 7.0, 1.0]) for x in (0.5, 1.0, 2.0)]
-    x, P = np.array([1.0, 0.0, 7.0, 0.0]), np.diag([0.3, 1.0, 0.5, 1.0])
-    observed, = observe_frame(prepare_boxes(boxes, camera, config), x[None, :], camera, config, 1.0)
-    distances = observed.distances_squared(P, np.array([2, 0]))
-    for d2, i in zip(distances, (2, 0)):
-        y = observed.innovations[i]
-        S = observed.H @ P @ observed.H.T + observed.R
-        assert d2 == pytest.approx(y @ np.linalg.solve(S, y))
+    states = np.array([[1.0, 0.0, 7.0, 0.0], [1.5, 0.5, 6.0, -0.2]])
+    covariances = np.array([np.diag([0.3, 1.0, 0.5, 1.0]),
+                            [[0.4, 0.1, 0.05, 0.0], [0.1, 1.0, 0.0, 0.0],
+                             [0.05, 0.0, 0.2, 0.1], [0.0, 0.0, 0.1, 1.0]]])
+    for measurement in ("pixel", "image_plane"):
+        config = _config(measurement)
+        seen = observe_frame(prepare_boxes(boxes, camera, config), states, covariances, camera,
+                             config, 1.0)
+        for observed, P in zip(seen, covariances):
+            S = observed.H @ P @ observed.H.T + observed.R
+            for y, d2 in zip(observed.innovations, observed.distances):
+                assert d2 == pytest.approx(y @ np.linalg.solve(S, y), rel=1e-12)
+        assert seen[0].distances[0] != pytest.approx(seen[1].distances[0])
+
+

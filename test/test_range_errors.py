@@ -73,6 +73,22 @@ def test_predict_with_error_states_is_the_dense_f_p_ft_plus_q():
     assert np.allclose(x_new, F @ x) and np.allclose(P_new, F @ P @ F.T + Q)
 
 
+def test_predicting_several_filters_at_once_is_predicting_each():
+    """motion.predict_each (a camera frame predicts every tag in one call) row by row against
+    motion.predict, each filter by its own dt."""
+    errors = ErrorStates(config().range_errors, ANCHORS, lever_sigma=0.07)
+    n = motion.STATE_DIM + errors.dim
+    rng = np.random.default_rng(6)
+    a = rng.normal(size=(3, n, n))
+    states, covariances = rng.normal(size=(3, n)), a @ a.transpose(0, 2, 1) + np.eye(n)
+    dts = np.array([0.0, 0.05, 0.3])
+    together = motion.predict_each(states, covariances, dts, 0.5, errors.decay, errors.noise)
+    for k in range(3):
+        x, P = motion.predict(states[k], covariances[k], dts[k], 0.5, errors.decay, errors.noise)
+        assert np.array_equal(together[0][k], x) and np.array_equal(together[1][k], P)
+    assert not np.allclose(together[1][1], together[1][2])
+
+
 def test_scalar_joseph_update_is_the_dense_joseph_form():
     rng = np.random.default_rng(5)
     n = 13

@@ -19,10 +19,9 @@ import numpy as np
 
 from people_detector.detections import Box
 
-from . import ekf, lever_arm
+from . import lever_arm
 from .camera import CameraModel
 from ..params import CameraConfig
-from .ranges import tag_point
 
 POSITION_COLUMNS = [0, 2]
 
@@ -70,7 +69,8 @@ USABLE, LOW_SCORE, BEHIND_CAMERA, IMPLAUSIBLE_SIZE = range(len(PROBLEMS))
 class BoxObservations(NamedTuple):
     """Every box of a frame as an observation from one predicted state: innovation rows (n x m)
     and the H and R they share; problems[i] is why box i cannot be one (an index into PROBLEMS,
-    USABLE when it can)."""
+    USABLE when it can); distances[i] is box i's squared Mahalanobis distance y^T S^-1 y, with
+    S = H P H^T + R (Eq. 3) for the predicted covariance P."""
 
     innovations: np.ndarray
     H: np.ndarray
@@ -78,6 +78,7 @@ class BoxObservations(NamedTuple):
     problems: np.ndarray
     frame: FrameBoxes
     camera_frame: str
+    distances: np.ndarray
 
     @property
     def dof(self) -> int:
@@ -89,18 +90,15 @@ class BoxObservations(NamedTuple):
         return CameraObservation(self.innovations[index], self.H, self.R,
                                  self.frame.boxes[index], self.camera_frame)
 
-    def distances_squared(self, P: np.ndarray, indices: np.ndarray) -> np.ndarray:
-        """Squared Mahalanobis distances of the boxes `indices` given the state covariance P."""
-        S = ekf.innovation_covariance(P, self.H, self.R)
-        return ekf.mahalanobis_squared(np.ascontiguousarray(self.innovations[indices]), S)
 
-
-def observe_frame(frame: FrameBoxes, states: np.ndarray, camera: CameraModel,
-                  config: CameraConfig, tag_height: float, camera_frame: str = "",
-                  lever: lever_arm.LeverArm | None = None) -> list[BoxObservations]:
+def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray,
+                  camera: CameraModel, config: CameraConfig, tag_height: float,
+                  camera_frame: str = "", lever: lever_arm.LeverArm | None = None
+                  ) -> list[BoxObservations]:
     """Each box of a frame as an observation given each of several predicted states (rows of
-    `states`, one per tag), computed for all the tags at once; `lever`: where the states keep
-    the tag's offset from the body, if they do (module lever_arm; pixel measurement only)."""
+    `states`, one per tag, with their `covariances`), computed for all the tags at once;
+    `lever`: where the states keep the tag's offset from the body, if they do (module
+    lever_arm; pixel measurement only)."""
     count, size = states.shape
     dof = 2 if config.measurement == "pixel" else 1
     tags = np.column_stack([states[:, 0], states[:, 2], np.full(count, tag_height)])
@@ -139,8 +137,22 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, camera: CameraModel,
             R = (sigma_metric**2 + config.sigma_tag_offset**2).reshape(count, 1, 1)
             innovations = ((points[:, :, :2] - states[:, None, POSITION_COLUMNS]) @ direction
                            )[:, :, None]
-    return [BoxObservations(innovations[k], H[k], R[k], problems[k], frame, camera_frame)
-            for k in range(count)]
+    distances = _distances_squared(innovations, H, covariances, R)
+    return [BoxObservations(innovations[k], H[k], R[k], problems[k], frame, camera_frame,
+                            distances[k]) for k in range(count)]
+
+
+def _distances_squared(innovations: np.ndarray, H: np.ndarray, P: np.ndarray, R: np.ndarray
+                       ) -> np.ndarray:
+    """Squared Mahalanobis distances (tags x boxes) of innovations (tags x boxes x m), with
+    S = H P H^T + R per tag (Eq. 3): one batched computation for all the tags of a frame."""
+    HP = np.einsum("kmi,kij->kmj", H, P)
+    S = np.einsum("kmj,knj->kmn", HP, H) + R
+    if S.shape[1] == 1:
+        return innovations[:, :, 0] ** 2 / S[:, :, 0]
+    a, b, c = S[:, 0, 0, None], S[:, 0, 1, None], S[:, 1, 1, None]
+    u, v = innovations[:, :, 0], innovations[:, :, 1]
+    return (c * u * u - 2.0 * b * u * v + a * v * v) / (a * c - b * b)
 
 
 def observe_box(
@@ -148,8 +160,10 @@ def observe_box(
     camera_frame: str = "",
 ) -> CameraObservation | str:
     """Observation of `box` given the predicted state, or the reason it cannot be one."""
-    observed, = observe_frame(prepare_boxes([box], camera, config), np.asarray(x_pred)[None, :],
-                              camera, config, tag_height, camera_frame)
+    x_pred = np.asarray(x_pred, dtype=float)
+    observed, = observe_frame(prepare_boxes([box], camera, config), x_pred[None, :],
+                              np.zeros((1, len(x_pred), len(x_pred))), camera, config,
+                              tag_height, camera_frame)
     problem = PROBLEMS[observed.problems[0]]
     return problem or observed.observation(0)
 

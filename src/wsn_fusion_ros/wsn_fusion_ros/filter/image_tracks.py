@@ -17,8 +17,9 @@ chose. A frame without the bound track's box gives no camera update, whatever el
 from __future__ import annotations
 
 from collections import Counter, deque
-from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Sequence
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -34,27 +35,37 @@ SHAPE_CHANGE = 1.3  # a box this much wider or taller, or narrower or shorter, t
 SWAP_MARGIN = 0.2  # a link is doubtful when another is within this (box heights) of as cheap
 
 
-class FrameTracks(NamedTuple):
+@dataclass(frozen=True)
+class FrameTracks:
     """The track id of each box of a frame, every track still alive (seen or not), and the
     tracks started this frame where people met: {new track: the tracks, all seen on their last
     frame together, that its box could have continued}."""
 
     ids: list[int]
     live: frozenset[int]
-    met: dict[int, frozenset[int]] = {}
+    met: dict[int, frozenset[int]] = field(default_factory=dict)
+
+    @cached_property
+    def _started_where(self) -> dict[int, list[int]]:
+        """{ended track: the tracks started this frame where it ended}, once per frame (every
+        tag asks)."""
+        started: dict[int, list[int]] = {}
+        for new, ended in self.met.items():
+            for track in ended:
+                started.setdefault(track, []).append(new)
+        return started
+
+    def started_where(self, track: int) -> list[int]:
+        """The tracks started this frame where `track` ended in a meeting (empty: it did not)."""
+        return self._started_where.get(track, [])
 
     def successors(self, track: int) -> frozenset[int]:
         """The tracks started this frame where `track` ended, when as many boxes came out of
         that meeting as tracks went in: nobody was hidden or merged, only which box is whose is
         unsure. Empty when `track` did not end so, or a box was lost."""
-        return _all_in_view(self.met, [t for t, ended in self.met.items() if track in ended])
-
-
-def _all_in_view(met: dict[int, frozenset[int]], new: list[int]) -> frozenset[int]:
-    """The tracks `new` started where one track ended, if at least as many as the tracks that
-    ended there (`met`: FrameTracks.met); else none."""
-    went_in = set().union(*(met[t] for t in new))
-    return frozenset(new) if len(new) >= len(went_in) else frozenset()
+        new = self.started_where(track)
+        went_in = set().union(*(self.met[t] for t in new))
+        return frozenset(new) if len(new) >= len(went_in) else frozenset()
 
 
 @dataclass
@@ -212,8 +223,8 @@ class TrackBinding:
         view too."""
         self._contested = {t for t in self._contested if t in tracks.live}
         own = self._last_chosen if self.track is None else self.track
-        ended_here = [t for t, met in tracks.met.items() if own in met] if own is not None else []
-        if ended_here and not _all_in_view(tracks.met, ended_here):
+        ended_here = tracks.started_where(own) if own is not None else []
+        if ended_here and not tracks.successors(own):
             self._contested.update(ended_here)
         if self.track is not None and self.track in tracks.live:
             return [t == self.track for t in tracks.ids]

@@ -35,16 +35,11 @@ def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.nd
     return float((c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / determinant)
 
 
-def radio_distances(twin_seen: BoxObservations, indices: np.ndarray, twin_P: np.ndarray
-                    ) -> np.ndarray:
+def radio_distances(twin_seen: BoxObservations, indices: np.ndarray) -> np.ndarray:
     """Squared Mahalanobis distances of a frame's boxes `indices` from the twin's prediction:
-    the frame as the twin sees it (same measurement) and the twin's covariance; infinite for a
-    box the twin cannot use."""
-    usable = twin_seen.problems[indices] == USABLE
-    d2 = np.full(len(indices), np.inf)
-    if usable.any():
-        d2[usable] = twin_seen.distances_squared(twin_P, indices[usable])
-    return d2
+    the frame as the twin sees it (same measurement, the twin's covariance); infinite for a box
+    the twin cannot use."""
+    return np.where(twin_seen.problems[indices] == USABLE, twin_seen.distances[indices], np.inf)
 
 
 def distinct(seen: BoxObservations, best: int, rivals: np.ndarray) -> np.ndarray:

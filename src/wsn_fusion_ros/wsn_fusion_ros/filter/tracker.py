@@ -266,14 +266,13 @@ class TagTracker:
         indices = np.flatnonzero(offered & (seen.problems == USABLE))
         radio = None
         if twin is not None and len(indices):
-            radio = integrity.radio_distances(twin.seen, indices, twin.prior.P)
+            radio = integrity.radio_distances(twin.seen, indices)
             agree = ekf.passes_gate(radio, ekf.gate_for_dof(
                 radio_gate_1dof or self.config.gate_camera_chi2, twin.seen.dof))
             agree &= np.isfinite(radio)
             self.counts["rejected_detections.radio_disagrees"] += int(len(agree) - agree.sum())
             indices, radio = indices[agree], radio[agree]
-        distances = (seen.distances_squared(view.prior.P, indices) if len(indices)
-                     else np.zeros(0))
+        distances = seen.distances[indices]
         return Candidates(distances, indices, (distances if radio is None else radio) / seen.dof)
 
     def camera_gate(self, dof: int) -> float:
@@ -487,21 +486,35 @@ def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id
     first = trackers[0]
     camera, settings, height = first.cameras[frame_id], first.config.camera, first.config.tag_height
 
-    def views(priors: list[Estimate], lever_column: int | None) -> list[CameraView]:
-        states = np.stack([e.x for e in priors])
-        lever = None if lever_column is None else lever_arm.LeverArm.of(
-            lever_column, states, np.stack([e.P for e in priors]))
-        seen = observe_frame(frame, states, camera, settings, height, frame_id, lever)
+    def views(filters: list[TagTracker], lever_column: int | None) -> list[CameraView]:
+        priors, states, covariances = _predicted_together(filters, stamp)
+        lever = None if lever_column is None else lever_arm.LeverArm.of(lever_column, states,
+                                                                        covariances)
+        seen = observe_frame(frame, states, covariances, camera, settings, height, frame_id,
+                             lever)
         return [CameraView(s, e) for s, e in zip(seen, priors)]
 
-    fused = views([t.predicted(stamp) for t in trackers], first.errors.lever)
+    fused = views(list(trackers), first.errors.lever)
     guarded = [k for k, t in enumerate(trackers) if t.radio is not None and t.radio.initialised]
     twins: list[CameraView | None] = [None] * len(trackers)
     if guarded:
-        for k, view in zip(guarded, views([trackers[k].radio.predicted(stamp) for k in guarded],
-                                          None)):
+        for k, view in zip(guarded, views([trackers[k].radio for k in guarded], None)):
             twins[k] = view
     return list(zip(fused, twins))
+
+
+def _predicted_together(filters: Sequence[TagTracker], stamp: float
+                        ) -> tuple[list[Estimate], np.ndarray, np.ndarray]:
+    """`TagTracker.predicted` of started filters of one layout, all at once: the priors and
+    their states and covariances stacked."""
+    first = filters[0]
+    states, covariances = motion.predict_each(
+        np.stack([f.x for f in filters]), np.stack([f.P for f in filters]),
+        np.array([max(0.0, stamp - f.stamp) for f in filters]), first.config.process_noise_q,
+        first.errors.decay, first.errors.noise)
+    priors = [Estimate(max(stamp, f.stamp), x, P, False)
+              for f, x, P in zip(filters, states, covariances)]
+    return priors, states, covariances
 
 
 NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0)))
@@ -564,6 +577,7 @@ def compile_kernels() -> None:
     x, P, anchor = np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), np.ones(3)
     none = motion.NO_ERROR_STATES
     motion.predict(x, P, 0.1, 0.1, none, none)
+    motion.predict_each(x[None, :], P[None, :, :], np.full(1, 0.1), 0.1, none, none)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
     _range_step(x, P, 0.1, 0.1, none, none, anchor, NO_COLUMNS, 1.0, 1.0, 1.0, 0.0, 0.0)
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
