@@ -19,7 +19,7 @@ import numpy as np
 
 from people_detector.detections import Box
 
-from . import lever_arm
+from . import ekf, lever_arm
 from .camera import CameraModel
 from ..params import CameraConfig
 
@@ -137,22 +137,10 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray
             R = (sigma_metric**2 + config.sigma_tag_offset**2).reshape(count, 1, 1)
             innovations = ((points[:, :, :2] - states[:, None, POSITION_COLUMNS]) @ direction
                            )[:, :, None]
-    distances = _distances_squared(innovations, H, covariances, R)
+    distances = ekf.mahalanobis_squared_each(*(np.ascontiguousarray(a, dtype=float)
+                                               for a in (innovations, H, covariances, R)))
     return [BoxObservations(innovations[k], H[k], R[k], problems[k], frame, camera_frame,
                             distances[k]) for k in range(count)]
-
-
-def _distances_squared(innovations: np.ndarray, H: np.ndarray, P: np.ndarray, R: np.ndarray
-                       ) -> np.ndarray:
-    """Squared Mahalanobis distances (tags x boxes) of innovations (tags x boxes x m), with
-    S = H P H^T + R per tag (Eq. 3): one batched computation for all the tags of a frame."""
-    HP = np.einsum("kmi,kij->kmj", H, P)
-    S = np.einsum("kmj,knj->kmn", HP, H) + R
-    if S.shape[1] == 1:
-        return innovations[:, :, 0] ** 2 / S[:, :, 0]
-    a, b, c = S[:, 0, 0, None], S[:, 0, 1, None], S[:, 1, 1, None]
-    u, v = innovations[:, :, 0], innovations[:, :, 1]
-    return (c * u * u - 2.0 * b * u * v + a * v * v) / (a * c - b * b)
 
 
 def observe_box(

@@ -26,6 +26,19 @@ def mahalanobis_squared(innovations: np.ndarray, S: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def mahalanobis_squared_each(innovations: np.ndarray, H: np.ndarray, P: np.ndarray,
+                             R: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distances (filters x rows) of several filters' innovations (filters x
+    rows x m, the rows of one filter sharing its H, P and R), each with S = H P H^T + R (Eq. 3):
+    a camera frame's boxes as every tag sees them, in one compiled call."""
+    distances = np.empty(innovations.shape[:2])
+    for k in range(innovations.shape[0]):
+        S = innovation_covariance(P[k], H[k], R[k])
+        distances[k] = mahalanobis_squared(np.ascontiguousarray(innovations[k]), S)
+    return distances
+
+
+@njit(cache=True)
 def update(
     x: np.ndarray, P: np.ndarray, innovation: np.ndarray, H: np.ndarray, R: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

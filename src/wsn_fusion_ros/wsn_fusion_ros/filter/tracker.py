@@ -585,3 +585,5 @@ def compile_kernels() -> None:
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
     ekf.update(x, P, *camera_rows)
     ekf.mahalanobis_squared(camera_rows[0][None, :], ekf.innovation_covariance(P, *camera_rows[1:]))
+    ekf.mahalanobis_squared_each(camera_rows[0][None, None, :], camera_rows[1][None], P[None],
+                                 camera_rows[2][None])
