@@ -4,7 +4,7 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
 from wsn_fusion_ros.filter import ekf, motion
-from wsn_fusion_ros.filter.range_errors import NO_COLUMNS
+from wsn_fusion_ros.filter.error_states import NO_COLUMNS
 from wsn_fusion_ros.filter.ranges import multilaterate, predicted_range, range_jacobian
 
 NONE = motion.NO_ERROR_STATES

@@ -7,7 +7,7 @@ import pytest
 
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.filter import ekf, motion
-from wsn_fusion_ros.filter.range_errors import NO_COLUMNS, ErrorStates
+from wsn_fusion_ros.filter.error_states import NO_COLUMNS, ErrorStates
 from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker, _range_step
 from wsn_fusion_ros.fusion_node import _range_error_values
 from wsn_fusion_ros.params import ParamError, build_config

@@ -3,7 +3,7 @@
 A box gives the body centre; the tag is carried beside it (in a hand, a pocket) a tenth of a
 metre or more off, on the same side of the walker as they walk. The offset l = (ahead, left) of
 the body centre from the tag is two random-walk states of the fused filter, after its range error
-states (range_errors.ErrorStates appends them; the ranges never see them): body = tag + W(v) l,
+states (error_states.ErrorStates appends them; the ranges never see them): body = tag + W(v) l,
 where W's columns are the unit walking direction v / |v| and its left normal (the pixel
 measurement's Jacobian gets J W in those columns). Standing still, or with the walking direction
 poorly known, W = 0: the offset is left out and counted as spread (camera.sigma_tag_offset).

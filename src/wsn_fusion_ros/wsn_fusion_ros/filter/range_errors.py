@@ -8,8 +8,8 @@ A range from the tag to anchor a is modelled as d = |s - a| + b_a + c_a + w (Eq.
 - c_a, a correlated error (multipath that changes as the tag moves): a first-order Gauss-Markov
   process with stationary sigma `correlated_sigma` (m) and time constant `correlated_time` (s);
 - w, white noise whose variance `NoiseLearner` learns per anchor from the innovations.
-b_a and c_a are states appended to the motion state (`ErrorStates`), so the position covariance
-carries their uncertainty: ranges at 100 Hz cannot average away an error that is the same from
+b_a and c_a are states appended to the motion state (module error_states), so the position
+covariance carries their uncertainty: ranges at 100 Hz cannot average away an error that is the same from
 one range to the next, and a filter that models it as white noise becomes over-confident.
 
 What the ranges can tell apart: each epoch gives one range per anchor for 2 positions and two
@@ -21,89 +21,7 @@ c follows the priors: `correlated_sigma` and `correlated_time` are settings, not
 """
 from __future__ import annotations
 
-from typing import Iterable
-
 import numpy as np
-from scipy.linalg import block_diag
-
-from ..params import RangeErrorConfig
-from . import lever_arm
-from .motion import STATE_DIM
-
-NO_COLUMNS = np.zeros(0, dtype=np.int64)
-
-
-class ErrorStates:
-    """The layout of the range error states after the motion state: the bias state(s) (`bias`:
-    one `common` to all anchors, one `per_anchor`, or `none`) and, with `correlated_sigma` > 0,
-    one correlated-error state per anchor. `columns[anchor]` are the states its ranges include.
-    With `lever_sigma` > 0 (m, their prior sigma) the two lever-arm states of module lever_arm
-    follow, which no range includes (`lever`: the first one's column)."""
-
-    def __init__(self, config: RangeErrorConfig | None, anchor_ids: Iterable[str],
-                 lever_sigma: float = 0.0) -> None:
-        anchors = list(anchor_ids)
-        states: list[tuple[float, float, float]] = []  # (decay rate 1/s, noise, prior variance)
-        columns: dict[str, list[int]] = {anchor: [] for anchor in anchors}
-        correlated: list[int] = []
-        self.bias = "none" if config is None or config.bias_sigma <= 0.0 else config.bias
-        bias_state = (0.0, config.bias_walk**2, config.bias_sigma**2) if config else None
-        if self.bias == "common":
-            states.append(bias_state)
-            for anchor in anchors:
-                columns[anchor].append(STATE_DIM)
-        for anchor in anchors:
-            if self.bias == "per_anchor":
-                columns[anchor].append(STATE_DIM + len(states))
-                states.append(bias_state)
-            if config is not None and config.correlated_sigma > 0.0:
-                columns[anchor].append(STATE_DIM + len(states))
-                correlated.append(STATE_DIM + len(states))
-                states.append((1.0 / config.correlated_time, config.correlated_sigma**2,
-                               config.correlated_sigma**2))
-        self.lever: int | None = None  # first of the two lever-arm states (module lever_arm)
-        if lever_sigma > 0.0:
-            self.lever = STATE_DIM + len(states)
-            states += [(0.0, lever_arm.WALK, lever_sigma**2)] * 2
-        self.columns = {anchor: np.array(cols, dtype=np.int64) for anchor, cols in columns.items()}
-        self.shared_columns = np.array([*range(STATE_DIM), *correlated], dtype=np.int64)
-        table = np.array(states, dtype=float).reshape(-1, 3)
-        self.decay, self.noise, self.prior_variance = (np.ascontiguousarray(table[:, k])
-                                                       for k in range(3))
-
-    def take(self, x: np.ndarray, P: np.ndarray, other: ErrorStates
-             ) -> tuple[np.ndarray, np.ndarray]:
-        """A state of the `other` layout (with the same anchors) in this one: the motion and
-        correlated-error states, which both layouts have; a bias state only `other` has is left
-        out (a fused filter takes its twin's state without the twin's biases), lever-arm states
-        only this one has start again from their prior."""
-        if self.bias != "none":
-            raise ValueError("a layout with bias states cannot take another's state")
-        theirs = other.shared_columns
-        x, P = x[theirs], P[np.ix_(theirs, theirs)]
-        if self.lever is None:
-            return x, P
-        prior = self.prior_variance[self.lever - STATE_DIM:]
-        return np.concatenate([x, np.zeros(len(prior))]), block_diag(P, np.diag(prior))
-
-    @property
-    def dim(self) -> int:
-        """Number of error states."""
-        return len(self.decay)
-
-    def bias_of(self, anchor: str, x: np.ndarray, P: np.ndarray) -> tuple[float, float]:
-        """The range bias estimate of an anchor and its sigma in state (x, P), metres ((0, 0)
-        without bias states; the same for all anchors with a common bias)."""
-        if self.bias == "none":
-            return 0.0, 0.0
-        column = self.columns[anchor][0]
-        return float(x[column]), float(np.sqrt(P[column, column]))
-
-    def biases(self, x: np.ndarray, P: np.ndarray) -> dict[str, tuple[float, float]]:
-        """{anchor: `bias_of` it} (empty without bias states)."""
-        if self.bias == "none":
-            return {}
-        return {anchor: self.bias_of(anchor, x, P) for anchor in self.columns}
 
 
 class NoiseLearner:

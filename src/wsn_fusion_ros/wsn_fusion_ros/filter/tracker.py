@@ -27,7 +27,8 @@ from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObserv
                                  observe_frame, prepare_boxes)
 from .image_tracks import FrameTracks, TrackBinding
 from ..params import FusionConfig
-from .range_errors import NO_COLUMNS, ErrorStates, NoiseLearner
+from .error_states import NO_COLUMNS, ErrorStates
+from .range_errors import NoiseLearner
 from .ranges import multilaterate, predicted_range, range_jacobian
 
 
