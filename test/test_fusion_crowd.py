@@ -17,7 +17,8 @@ from wsn_fusion_ros.filter.image_tracks import (BoxTracker, FrameTracks, TrackBi
 from wsn_fusion_ros.filter.camera_measurement import observe_box
 from wsn_fusion_ros.params import ParamError, build_config
 from wsn_fusion_ros.filter.live import LiveFusion
-from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
+from wsn_fusion_ros.filter.camera_measurement import PROBLEMS, USABLE
+from wsn_fusion_ros.filter.tracker import NO_TWIN, RangeMeasurement, TagTracker, _usable_boxes
 
 ROOT = Path(__file__).resolve().parents[1]
 ANCHORS = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0], "anchors.c": [0.0, 8.0, 2.0],
@@ -44,6 +45,23 @@ def twins(**settings):
 def person_box(camera, x, y):
     pixel, lam = camera.project(np.array([x, y, 1.0]))
     return Box(*camera.distort(pixel), 0.4 * 500 * 1.75 / lam, 500 * 1.75 / lam, 0.9)
+
+
+def test_a_box_is_usable_only_offered_without_a_problem_and_inside_the_gate_around_the_twin():
+    """The kernel behind TagTracker.camera_candidates: every way a box is refused, counted."""
+    low, behind, size = (PROBLEMS.index(p) for p in ("low_score", "behind_camera",
+                                                    "implausible_size"))
+    problems = np.array([USABLE, low, USABLE, behind, USABLE, USABLE, size, USABLE])
+    offered = np.array([True, True, False, True, True, True, True, True])
+    twin_problems = np.array([USABLE, USABLE, USABLE, USABLE, size, USABLE, USABLE, USABLE])
+    twin_d2 = np.array([1.0, 0.5, 0.5, 0.5, 0.5, 9.0, 0.5, 3.0])
+    indices, radio, refused = _usable_boxes(problems, offered, twin_problems, twin_d2, 4.0)
+    assert indices.tolist() == [0, 7] and radio.tolist() == [1.0, 3.0]
+    assert refused[low] == refused[behind] == refused[size] == 1
+    assert refused[USABLE] == 2  # box 4: the twin cannot use it; box 5: outside the twin's gate
+    indices, _, refused = _usable_boxes(problems, offered, *NO_TWIN, 4.0)
+    assert indices.tolist() == [0, 4, 5, 7] and refused[USABLE] == 0
+    assert _usable_boxes(problems, offered, twin_problems, twin_d2, 0.0)[0].tolist() == [0, 5, 7]
 
 
 def test_twin_distance_is_the_position_mahalanobis_distance():

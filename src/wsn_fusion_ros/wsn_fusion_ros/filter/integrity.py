@@ -4,7 +4,8 @@ In a crowd the camera's box can belong to somebody else. A fused filter that too
 confident in the wrong place and, gating against its own state, would then refuse the very ranges
 that contradict it. Three guards keep it honest, each against the WSN-only twin that sees the
 same ranges and no camera (so no box can pull it away):
-- a box is used only where the twin agrees it may be the tag (`radio_distances` inside a gate);
+- a box is used only where the twin agrees it may be the tag (its distance from the twin's
+  prediction inside a gate: tracker.camera_candidates);
 - a frame whose best box has a rival of nearly the same likelihood gives no update (`ambiguous`),
   unless the rival is where the best box is, within the measurement noise (`distinct`): two
   people that one box could be either of give the same measurement;
@@ -20,7 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from . import ekf
-from .camera_measurement import USABLE, BoxObservations
+from .camera_measurement import BoxObservations
 
 
 def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.ndarray) -> float:
@@ -33,13 +34,6 @@ def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.nd
     if determinant <= 0.0:
         return 0.0
     return float((c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / determinant)
-
-
-def radio_distances(twin_seen: BoxObservations, indices: np.ndarray) -> np.ndarray:
-    """Squared Mahalanobis distances of a frame's boxes `indices` from the twin's prediction:
-    the frame as the twin sees it (same measurement, the twin's covariance); infinite for a box
-    the twin cannot use."""
-    return np.where(twin_seen.problems[indices] == USABLE, twin_seen.distances[indices], np.inf)
 
 
 def distinct(seen: BoxObservations, best: int, rivals: np.ndarray) -> np.ndarray:

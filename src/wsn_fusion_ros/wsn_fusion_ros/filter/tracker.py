@@ -260,21 +260,14 @@ class TagTracker:
         seen = view.seen
         offered = (np.ones(len(seen.problems), dtype=bool) if allowed is None
                    else np.asarray(allowed, dtype=bool))
-        for problem, count in enumerate(np.bincount(seen.problems[offered],
-                                                    minlength=len(PROBLEMS))):
-            if problem != USABLE and count:
-                self.counts[f"rejected_detections.{PROBLEMS[problem]}"] += int(count)
-        indices = np.flatnonzero(offered & (seen.problems == USABLE))
-        radio = None
-        if twin is not None and len(indices):
-            radio = integrity.radio_distances(twin.seen, indices)
-            agree = ekf.passes_gate(radio, ekf.gate_for_dof(
-                radio_gate_1dof or self.config.gate_camera_chi2, twin.seen.dof))
-            agree &= np.isfinite(radio)
-            self.counts["rejected_detections.radio_disagrees"] += int(len(agree) - agree.sum())
-            indices, radio = indices[agree], radio[agree]
+        twin_seen = NO_TWIN if twin is None else (twin.seen.problems, twin.seen.distances)
+        gate = ekf.gate_for_dof(radio_gate_1dof or self.config.gate_camera_chi2, seen.dof)
+        indices, radio, refused = _usable_boxes(seen.problems, offered, *twin_seen, gate)
+        for problem in np.flatnonzero(refused):
+            reason = "radio_disagrees" if problem == USABLE else PROBLEMS[problem]
+            self.counts[f"rejected_detections.{reason}"] += int(refused[problem])
         distances = seen.distances[indices]
-        return Candidates(distances, indices, (distances if radio is None else radio) / seen.dof)
+        return Candidates(distances, indices, (distances if twin is None else radio) / seen.dof)
 
     def camera_gate(self, dof: int) -> float:
         """Chi-square gate for a camera measurement's degrees of freedom (same tail probability)."""
@@ -519,6 +512,37 @@ def _predicted_together(filters: Sequence[TagTracker], stamp: float
 
 
 NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0)))
+NO_TWIN = (np.zeros(0, dtype=np.int64), np.zeros(0))  # _usable_boxes without a radio twin
+PROBLEM_COUNT = len(PROBLEMS)
+
+
+@njit(cache=True)
+def _usable_boxes(problems, offered, twin_problems, twin_distances, gate):  # pragma: no cover
+    """The boxes of a frame a filter may use, as one kernel (a frame is seen by every tag): of
+    the `offered` ones, those without a problem (camera_measurement.PROBLEMS) and, given a radio
+    twin's view (its problems and squared distances; empty: none), inside the chi-square `gate`
+    around the twin's prediction (<= 0: no gate; a box the twin cannot use is outside).
+    Returns their indices, their twin distances, and the boxes refused per problem, the twin's
+    refusals in the USABLE slot."""
+    n = problems.shape[0]
+    indices, radio = np.empty(n, dtype=np.int64), np.empty(n)
+    refused = np.zeros(PROBLEM_COUNT, dtype=np.int64)
+    kept = 0
+    for j in range(n):
+        if not offered[j]:
+            continue
+        if problems[j] != USABLE:
+            refused[problems[j]] += 1
+            continue
+        if twin_problems.shape[0]:
+            d = twin_distances[j] if twin_problems[j] == USABLE else np.inf
+            if not (np.isfinite(d) and (gate <= 0.0 or d <= gate)):
+                refused[USABLE] += 1
+                continue
+            radio[kept] = d
+        indices[kept] = j
+        kept += 1
+    return indices[:kept], radio[:kept], refused
 
 
 @njit(cache=True)
@@ -579,6 +603,8 @@ def compile_kernels() -> None:
     none = motion.NO_ERROR_STATES
     motion.predict(x, P, 0.1, 0.1, none, none)
     motion.predict_each(x[None, :], P[None, :, :], np.full(1, 0.1), 0.1, none, none)
+    for twin in (NO_TWIN, (np.zeros(1, dtype=np.int64), np.ones(1))):
+        _usable_boxes(np.zeros(1, dtype=np.int64), np.ones(1, dtype=bool), *twin, 1.0)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
     _range_step(x, P, 0.1, 0.1, none, none, anchor, NO_COLUMNS, 1.0, 1.0, 1.0, 0.0, 0.0)
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
