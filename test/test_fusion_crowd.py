@@ -233,6 +233,12 @@ def test_a_track_that_passed_two_frames_in_a_row_near_the_radio_estimate_is_used
     assert not binding.observe(one, 7, 0.8)  # too far from the radio's estimate to use unbound
     strict = TrackBinding(confirm_frames=5, release_misses=3, evidence_limit=1.5)
     assert not any(strict.observe(one, 7, 0.2) for _ in range(3))  # 0: wait for the binding
+    eager = TrackBinding(confirm_frames=5, release_misses=3, evidence_limit=1.5,
+                         unbound_limit=0.5, unbound_frames=1)
+    assert eager.observe(one, 7, 0.2)  # used on its first frame as the tag's best box
+    patient = TrackBinding(confirm_frames=5, release_misses=3, evidence_limit=1.5,
+                           unbound_limit=0.5, unbound_frames=3)
+    assert [patient.observe(one, 7, 0.2) for _ in range(3)] == [False, False, True]
 
 
 def test_the_one_box_left_where_the_tags_track_met_another_is_not_taken_while_alone():

@@ -44,6 +44,8 @@ def test_node_section_overrides_wildcard(tmp_path):
     ({"anchors": ANCHORS, "camera": {"position": [0, 0, 1]}}, "camera.orientation"),
     ({"anchors": ANCHORS, "camera": {**CAMERA, "position": [0, 0]}}, "camera.position"),
     ({"anchors": ANCHORS, "camera": CAMERA, "tag_ids": []}, "tag_ids"),
+    ({"anchors": ANCHORS, "camera": {**CAMERA, "track_unbound_frames": 0}},
+     "camera.track_unbound_frames"),
 ])
 def test_bad_parameter_is_named(tmp_path, parameters, name):
     with pytest.raises(ParamError) as error:

@@ -157,9 +157,12 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "estimate, per degree of freedom, averages at most this over the last "
               "track_confirm_frames boxes (0: any box inside the gates)", _non_negative),
     ParamSpec("camera.track_unbound_chi2", float, 0.0, "while no track is bound, a box whose "
-              "track was the tag's best in two frames in a row is used if its squared Mahalanobis "
-              "distance from the radio-only estimate, per degree of freedom, is at most this "
-              "(0: no camera update before a track is bound)", _non_negative),
+              "track was the tag's best in track_unbound_frames frames in a row is used if its "
+              "squared Mahalanobis distance from the radio-only estimate, per degree of freedom, "
+              "is at most this (0: no camera update before a track is bound)", _non_negative),
+    ParamSpec("camera.track_unbound_frames", int, 2, "with track_unbound_chi2: frames in a row a "
+              "track must be the tag's best box before it is used unbound (fewer: more camera "
+              "updates, more of them someone else's)", _positive),
     ParamSpec("camera.track_release_misses", int, 3, "a tag's image track is released after its "
               "box failed the gates in this many frames in a row", _positive),
     ParamSpec("camera.track_max_gap", float, 1.0, "an image track not seen for this long (s) ends",
@@ -259,6 +262,7 @@ class CameraConfig:
     track_release_misses: int = 3
     track_evidence_chi2: float = 1.5
     track_unbound_chi2: float = 0.0
+    track_unbound_frames: int = 2
     track_max_gap: float = 1.0
     lever_arm_sigma: float = 0.07
     lever_arm_sway: float = 0.15

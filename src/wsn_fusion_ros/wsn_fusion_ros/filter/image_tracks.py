@@ -29,7 +29,6 @@ from people_detector.detections import Box
 MAX_SHIFT = 0.4  # a box continues a track whose predicted centre is this near, in box heights
 MAX_HEIGHT_RATIO = 1.5  # ... and whose height is within this factor
 VELOCITY_GAIN = 0.3  # exponential smoothing of a track's centre velocity (box jitter is large)
-UNBOUND_STREAK = 2  # frames in a row a track must be a tag's best box to be used unbound
 SHAPE_CHANGE = 1.3  # a box this much wider or taller, or narrower or shorter, than its track's
 # last one is another person joining or leaving it (a merged box), not a link
 SWAP_MARGIN = 0.2  # a link is doubtful when another is within this (box heights) of as cheap
@@ -197,17 +196,21 @@ class TrackBinding:
     distance per degree of freedom from the radio-only twin's prediction. A track is bound, and
     stays bound, only while the mean of that over its last `confirm_frames` boxes is within
     `evidence_limit` (0: any box that passed the gates): a person hiding the tag, or walking
-    off with its track, sits off the radio's estimate frame after frame. `counts` (shared with
+    off with its track, sits off the radio's estimate frame after frame. While none is bound, a
+    track that was the tag's best box `unbound_frames` times in a row is used where its distance
+    is within `unbound_limit` (0: no update before the binding). `counts` (shared with
     the tag's filter, for diagnostics) counts bindings, releases by the radio's evidence and by
     the gates, and boxes refused as maybe hiding the tag."""
 
     def __init__(self, confirm_frames: int, release_misses: int, evidence_limit: float = 0.0,
-                 unbound_limit: float = 0.0, counts: Counter[str] | None = None) -> None:
+                 unbound_limit: float = 0.0, counts: Counter[str] | None = None,
+                 unbound_frames: int = 2) -> None:
         self.counts = Counter() if counts is None else counts  # events, for diagnostics
         self.confirm_frames = confirm_frames
         self.release_misses = release_misses
         self.evidence_limit = evidence_limit
         self.unbound_limit = unbound_limit
+        self.unbound_frames = unbound_frames
         self.track: int | None = None
         self._streak_track: int | None = None
         self._streak = 0
@@ -277,7 +280,7 @@ class TrackBinding:
             self.track, self._misses = chosen, 0
             self.counts["camera_tracks.bound"] += 1
             return True
-        return (self.unbound_limit > 0.0 and self._streak >= UNBOUND_STREAK
+        return (self.unbound_limit > 0.0 and self._streak >= self.unbound_frames
                 and radio_distance <= self.unbound_limit)
 
     def _agrees(self) -> bool:

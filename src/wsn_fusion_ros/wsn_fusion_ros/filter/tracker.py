@@ -208,7 +208,8 @@ class TagTracker:
             self.bindings[frame_id] = TrackBinding(camera.track_confirm_frames,
                                                    camera.track_release_misses,
                                                    camera.track_evidence_chi2,
-                                                   camera.track_unbound_chi2, self.counts)
+                                                   camera.track_unbound_chi2, self.counts,
+                                                   camera.track_unbound_frames)
         return self.bindings[frame_id]
 
     def _unambiguous_best(self, seen: BoxObservations, candidates: Candidates
