@@ -9,8 +9,8 @@ A range from the tag to anchor a is modelled as d = |s - a| + b_a + c_a + w (Eq.
   process with stationary sigma `correlated_sigma` (m) and time constant `correlated_time` (s);
 - w, white noise whose variance `NoiseLearner` learns per anchor from the innovations.
 b_a and c_a are states appended to the motion state (module error_states), so the position
-covariance carries their uncertainty: ranges at 100 Hz cannot average away an error that is the same from
-one range to the next, and a filter that models it as white noise becomes over-confident.
+covariance carries their uncertainty: ranges at 100 Hz cannot average away an error that is the
+same from one range to the next, and a filter that models it as white noise becomes over-confident.
 
 What the ranges can tell apart: each epoch gives one range per anchor for 2 positions and two
 error states per anchor, so the errors are separated only over time, by the changing geometry
