@@ -392,6 +392,28 @@ def test_one_tag_uses_only_boxes_close_to_the_radio_and_several_tags_keep_the_ca
     assert [(tag, update.box) for tag, update in updates] == [("tag_1", box)]
 
 
+def test_several_tags_with_image_track_binding_take_only_boxes_close_to_the_radio():
+    """With binding the track, not the assignment, says whose a box is, frame after frame: a
+    tag bound to a neighbour's track was dragged along by it (tram_stop seed 10, the track of the
+    passenger ahead). Such tags keep the tight gate around the radio that one tag has."""
+    binding = {"camera.track_confirm_frames": 1, "camera.track_evidence_chi2": 0.0}
+    tracks = FrameTracks([1], frozenset({1}))
+
+    def update(**settings):
+        config, _, tag_1 = twins(**binding, **settings)
+        _, _, tag_2 = twins(**binding, **settings)
+        tag_2.x = tag_2.x + np.array([0.0, 0.0, 3.0, 0.0])  # another tag 3 m further on
+        box, _ = _box_off_the_radio(tag_1, 10.1, ekf.gate_for_dof(1.64, 2),
+                                    ekf.gate_for_dof(config.gate_camera_chi2, 2))
+        updates = assign_detections({"tag_1": tag_1, "tag_2": tag_2}, 10.1, [box],
+                                    "camera_optical", tracks)
+        return [(tag, e.box == box) for tag, e in updates], tag_1.counts
+
+    updates, counts = update()
+    assert updates == [] and counts["rejected_detections.radio_disagrees"] == 1
+    assert update(gate_camera_radio_chi2=0.0)[0] == [("tag_1", True)]  # the camera gate only
+
+
 def test_crowd_bag_at_default_association_settings_is_no_worse_than_radio(tmp_path):
     """The crowd bag with only its camera and detector described (no association settings):
     1.24x WSN-only with the wide camera gate around the radio, 0.92x with the default's."""

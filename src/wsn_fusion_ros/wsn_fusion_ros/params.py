@@ -92,11 +92,12 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("gate_camera_chi2", float, 10.83, "chi-square gate of a camera measurement (for 1 "
               "dof; a pixel's 2 dof use the same probability; 0 disables; sequential mode)",
               _non_negative),
-    ParamSpec("gate_camera_radio_chi2", float, 1.64, "one tag (sequential mode): a box is used "
-              "only inside this chi-square gate (for 1 dof, as gate_camera_chi2) around the "
-              "radio-only twin's prediction, so that other people near the tag stay out; several "
-              "tags keep gate_camera_chi2 there, their global assignment gives each tagged "
-              "person's box to its tag (0: gate_camera_chi2)", _non_negative),
+    ParamSpec("gate_camera_radio_chi2", float, 1.64, "one tag, or several with image-track "
+              "binding (sequential mode): a box is used only inside this chi-square gate (for 1 "
+              "dof, as gate_camera_chi2) around the radio-only twin's prediction, so that other "
+              "people near the tag stay out; several tags without binding keep gate_camera_chi2 "
+              "there, their global assignment gives each tagged person's box to its tag "
+              "(0: gate_camera_chi2)", _non_negative),
     ParamSpec("integrity_chi2", float, 20.0, "the camera may only help: the fused position must "
               "stay within this chi-square (2 dof) of the radio-only twin's, else it takes the "
               "twin's state; boxes must pass a gate around the twin too "

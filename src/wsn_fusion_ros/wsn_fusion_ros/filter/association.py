@@ -29,7 +29,10 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     """Fuse one frame of camera `frame_id` into several tags' filters; returns the updates.
 
     Given the frame's image `tracks`, a tag bound to a track is offered only that track's box,
-    and is updated only once bound (module image_tracks)."""
+    and is updated only once bound (module image_tracks). With binding a tag takes only boxes
+    inside the tight gate around its radio twin (gate_camera_radio_chi2), as a single tag does:
+    the binding, not the assignment, decides whose a track's boxes are, frame after frame, and a
+    neighbour's track it bound to must not drag the tag along (tram_stop seed 10)."""
     active = [(tag, t) for tag, t in trackers.items() if t.accepts_frame(stamp, boxes, frame_id)]
     if not active:
         return []
@@ -42,7 +45,8 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
     for row, (_, tracker) in enumerate(active):
         allowed = bindings[row].allowed(tracks) if bindings[row] else None
-        candidates.append(tracker.camera_candidates(*views[row], allowed))
+        radio_gate = tracker.config.gate_camera_radio_chi2 if bindings[row] else 0.0
+        candidates.append(tracker.camera_candidates(*views[row], allowed, radio_gate))
         distances, columns = candidates[row].distances, candidates[row].indices
         gate = tracker.camera_gate(views[row][0].seen.dof)
         inside = ekf.passes_gate(distances, gate)
