@@ -1,5 +1,6 @@
 """The live loop without ROS: reorder window, late drops, time-jump reset, same result as a bag."""
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -132,6 +133,26 @@ def test_a_range_longer_than_the_site_allows_is_implausible():
     assert live.max_range == pytest.approx(5.0 + 10.0)
     assert live.add_range("tag_1", RangeMeasurement(101.1, "a", 16.0, 0.01), 101.1) == []
     assert live.counts["rejected_ranges.implausible"] == 1
+
+
+def test_boxes_that_are_no_boxes_are_counted_and_the_other_boxes_still_used():
+    """A NaN, empty or negative box from a faulty or hostile publisher made the image tracks'
+    assignment raise (the crowd's params have binding on: fusion_node died on input). Such boxes
+    are counted and left out, and the fusion is the same as without them."""
+    config = build_config(load_params_file(ROOT / "bags" / "crowd.yaml"))
+    data = load_bag(ROOT / "bags" / "crowd", config.tag_ids)
+    cameras = camera_models(config, data.camera_infos)
+    clean, _ = run_fusion(config, cameras, data)
+    bad = [Box(math.nan, 100.0, 20.0, 50.0), Box(100.0, 100.0, 0.0, 0.0),
+           Box(100.0, 100.0, -5.0, -10.0), Box(math.inf, 100.0, 20.0, 50.0),
+           Box(100.0, 100.0, 20.0, math.nan), Box(100.0, 100.0, 20.0, 50.0, math.nan)]
+    assert not any(box.valid for box in bad) and Box(100.0, 100.0, 20.0, 50.0).valid
+    data.frames = [(stamp, [*boxes, bad[k % len(bad)]], frame)
+                   for k, (stamp, boxes, frame) in enumerate(data.frames)]
+    series, counts = run_fusion(config, cameras, data)
+    assert counts["live"]["rejected_detections.invalid_box"] == len(data.frames)
+    fused = [[e.x.tolist() for e in run[config.tag_ids[0]]["fused"]] for run in (series, clean)]
+    assert fused[0] == fused[1]
 
 
 def test_predicted_output_moves_with_velocity_and_leaves_filter_alone():

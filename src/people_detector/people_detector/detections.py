@@ -7,6 +7,7 @@ The functions take the message classes as an argument, so the same code serves r
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any, Iterable
@@ -37,6 +38,12 @@ class Box:
     def corner(self) -> tuple[float, float]:
         """Top-left corner (x, y) in pixels."""
         return self.u - self.width / 2.0, self.v - self.height / 2.0
+
+    @property
+    def valid(self) -> bool:
+        """A finite centre and score and a positive, finite width and height."""
+        return (all(math.isfinite(value) for value in (self.u, self.v, self.score))
+                and 0.0 < self.width < math.inf and 0.0 < self.height < math.inf)
 
 
 class DetectionsFormatError(ValueError):

@@ -117,8 +117,13 @@ class LiveFusion:
 
     def add_detections(self, stamp: float, boxes: Sequence[Box], arrival: float,
                        frame_id: str, clock: float | None = None) -> list[Output]:
-        """Queue one processed frame of camera `frame_id`; returns what became ready to publish."""
-        return self._add(stamp, DETECTIONS, (frame_id, list(boxes)), arrival, clock,
+        """Queue one processed frame of camera `frame_id`; returns what became ready to publish.
+        A box that is no box (NaN, empty or negative: a faulty or hostile publisher) is counted
+        and left out; the frame's other boxes are used."""
+        valid = [box for box in boxes if box.valid]
+        if len(valid) < len(boxes):  # NaN would poison the image tracks and the gates
+            self.counts["rejected_detections.invalid_box"] += len(boxes) - len(valid)
+        return self._add(stamp, DETECTIONS, (frame_id, valid), arrival, clock,
                          f"{frame_id}/detections")
 
     def flush(self, now: float) -> list[Output]:
