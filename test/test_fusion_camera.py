@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from people_detector.detections import Box
-from wsn_fusion_ros.filter.camera import CameraModel, look_at_orientation
+from wsn_fusion_ros.filter.camera import CameraModel, camera_info_problem, look_at_orientation
 from wsn_fusion_ros.filter.camera_measurement import (PROBLEMS, observe_box, observe_frame,
                                                       prepare_boxes)
 from wsn_fusion_ros.params import CameraConfig
@@ -66,6 +66,23 @@ def test_with_intrinsics_replaces_k_and_d_only():
     camera = aligned().with_intrinsics([400.0, 0, 300, 0, 400, 200, 0, 0, 1], [0.1, 0, 0, 0, 0])
     assert camera.K[0, 0] == 400.0 and camera.D[0] == 0.1
     assert np.allclose(camera.position, [1.25, -1.0, 1.4])
+
+
+@pytest.mark.parametrize("k, d, model, problem", [
+    (K, [0.1, 0.0, 0.0, 0.0, 0.0], "plumb_bob", None),
+    (K, [], "", None),
+    (K, [0.01] * 8, "rational_polynomial", None),
+    (K, [0.1, 0.0, 0.0], "plumb_bob", "unsupported_distortion"),  # OpenCV raises on it
+    (K, [0.1, 0.0, 0.0, 0.0], "equidistant", "unsupported_distortion"),  # a fisheye's model
+    ([0.0] * 9, [], "", "uncalibrated"),
+    (K, [float("nan")] * 5, "plumb_bob", "non_finite"),
+])
+def test_a_camera_info_is_used_only_if_the_camera_model_can_use_it(k, d, model, problem):
+    assert camera_info_problem(k, d, model) == problem
+    if problem is None:
+        camera = aligned().with_intrinsics(k, d)
+        assert np.allclose(camera.undistort(camera.distort([100.0, 80.0])), [100.0, 80.0],
+                           atol=1e-3)
 
 
 def _config(measurement):

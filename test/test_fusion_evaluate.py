@@ -6,12 +6,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
 from wsn_fusion_ros.bag import bagio
+from wsn_fusion_ros.sim.simulate import header
 from wsn_fusion_ros.evaluate import evaluate
-from wsn_fusion_ros.evaluation import CSV_HEADER
+from wsn_fusion_ros.evaluation import CSV_HEADER, load_bag
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ("hallway_away", "hallway_towards")
@@ -117,6 +119,30 @@ def test_cli_errors_are_one_line_exit_2(tmp_path):
         assert done.returncode == 2, done.stderr
         assert needle in done.stderr
         assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+def test_a_bags_first_usable_camera_info_gives_the_intrinsics(tmp_path):
+    """As fusion_node takes them: a CameraInfo without a calibration (K = 0) or with a
+    distortion OpenCV's model cannot take (it raised at the first box) is passed over."""
+    T = bagio.TYPESTORE.types
+    K = [400.0, 0.0, 320.0, 0.0, 400.0, 240.0, 0.0, 0.0, 1.0]
+
+    def info(stamp, k, d):
+        roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                    do_rectify=False)
+        return T["sensor_msgs/msg/CameraInfo"](
+            header=header(stamp, "camera_optical"), height=480, width=640,
+            distortion_model="plumb_bob", d=np.array(d, dtype=float), k=np.array(k, dtype=float),
+            r=np.eye(3).ravel(), p=np.zeros(12), binning_x=0, binning_y=0, roi=roi)
+
+    with bagio.BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("/camera/camera_info", "sensor_msgs/msg/CameraInfo", bagio.SENSOR_DATA)
+        infos = ((1.0, [0.0] * 9, []), (2.0, K, [0.1, 0.0, 0.0]),
+                 (3.0, K, [0.1, 0.0, 0.0, 0.0, 0.0]), (4.0, K, [0.2, 0.0, 0.0, 0.0, 0.0]))
+        for stamp, k, d in infos:
+            bag.write("/camera/camera_info", info(stamp, k, d), int(stamp * 1e9))
+    assert load_bag(tmp_path / "bag", []).camera_infos == {
+        "camera_optical": (K, [0.1, 0.0, 0.0, 0.0, 0.0])}
 
 
 def test_simulate_is_seeded_and_writes_the_contract_topics(tmp_path):

@@ -46,6 +46,8 @@ def test_node_section_overrides_wildcard(tmp_path):
     ({"anchors": ANCHORS, "camera": CAMERA, "tag_ids": []}, "tag_ids"),
     ({"anchors": ANCHORS, "camera": {**CAMERA, "track_unbound_frames": 0}},
      "camera.track_unbound_frames"),
+    ({"anchors": ANCHORS, "camera": {**CAMERA, "distortion": [-0.05, 0.01, 0.0]}},
+     "camera.distortion"),  # OpenCV would raise at the first box
 ])
 def test_bad_parameter_is_named(tmp_path, parameters, name):
     with pytest.raises(ParamError) as error:

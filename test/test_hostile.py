@@ -77,4 +77,5 @@ def test_every_hostile_message_is_counted_by_reason(runs):
     assert counts["rejected_detections.stamp_future"] > 0
     assert counts["rejected_camera_info.non_finite"] > 0
     assert counts["rejected_camera_info.uncalibrated"] > 0
+    assert counts["rejected_camera_info.unsupported_distortion"] > 0
     assert "time_jump_resets" not in attacked["diagnostics"]["fusion_node: tag_1"]  # none

@@ -17,7 +17,7 @@ import numpy as np
 from people_detector.detections import Box, DetectionsFormatError, decode
 
 from .bag import bagio
-from .filter.camera import CameraModel
+from .filter.camera import CameraModel, camera_info_problem
 from .filter.motion import position, position_covariance
 from .params import FusionConfig
 from .filter.live import LiveFusion
@@ -58,7 +58,8 @@ def _relative(topic: str) -> str:
 
 
 def load_bag(path: str | Path, tag_ids: Sequence[str]) -> BagData:
-    """Ranges and ground truth of the given tags, detections and first CameraInfo per camera.
+    """Ranges and ground truth of the given tags, detections and first usable CameraInfo per
+    camera.
 
     Detections are every `<camera>/detections` PointCloud2, known by their frame_id; ground truth
     is `ground_truth/pose` for a single tag, `tags/<tag_id>/ground_truth/pose` for each of several.
@@ -78,8 +79,9 @@ def load_bag(path: str | Path, tag_ids: Sequence[str]) -> BagData:
             if _add_frame(data, message.msg):
                 data.frame_log_times.append(message.log_time_ns * 1e-9)
         elif topic.endswith("camera_info") and message.msgtype == CAMERA_INFO_TYPE:
-            data.camera_infos.setdefault(message.msg.header.frame_id,
-                                         (list(message.msg.k), list(message.msg.d)))
+            info = message.msg  # the first usable one, as fusion_node takes them
+            if not camera_info_problem(info.k, info.d, info.distortion_model):
+                data.camera_infos.setdefault(info.header.frame_id, (list(info.k), list(info.d)))
         elif topic in truth_of:
             p = message.msg.pose.position
             data.truth[truth_of[topic]].append((bagio.stamp_seconds(message.msg.header), p.x, p.y))

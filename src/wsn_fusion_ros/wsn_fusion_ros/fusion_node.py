@@ -14,7 +14,6 @@ import sys
 import time
 from collections import Counter
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -33,6 +32,7 @@ from . import messages
 from .bag.bagio import stamp_seconds
 from .cli import params_file_problem, spin_until_stopped
 from .evaluation import camera_models, range_from_msg, ranges_topic
+from .filter.camera import camera_info_problem
 from .filter.live import LiveFusion, Output
 from .overlay import draw_tag
 from .filter.registration import OUTSIDE, UNKNOWN, Transition
@@ -196,12 +196,8 @@ class FusionNode(Node):
         if frame_id not in self.cameras:
             self.counts["rejected_camera_info.unknown_camera_frame"] += 1
             return
-        k, d = np.asarray(msg.k, dtype=float), np.asarray(msg.d, dtype=float)
-        if not (np.isfinite(k).all() and np.isfinite(d).all()):
-            self.counts["rejected_camera_info.non_finite"] += 1
-            return
-        if k[0] <= 0.0 or k[4] <= 0.0:
-            self.counts["rejected_camera_info.uncalibrated"] += 1
+        if problem := camera_info_problem(msg.k, msg.d, msg.distortion_model):
+            self.counts[f"rejected_camera_info.{problem}"] += 1
             return
         current = self.cameras[frame_id]
         camera = current.with_intrinsics(msg.k, msg.d)

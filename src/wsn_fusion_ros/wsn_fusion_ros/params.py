@@ -15,6 +15,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import yaml
 
+from .filter.camera import DISTORTION_LENGTHS
+
 NODE_NAME = "fusion_node"
 ANCHOR_PREFIX = "anchors."
 EXTRA_CAMERA_PREFIX = "cameras."
@@ -53,6 +55,12 @@ def _non_negative(value: float) -> str | None:
 
 def _one_of(options: tuple[str, ...]) -> Callable[[Any], str | None]:
     return lambda value: None if value in options else f"must be one of {', '.join(options)}"
+
+
+def _distortion(value: list[float]) -> str | None:
+    return (None if len(value) in DISTORTION_LENGTHS else
+            f"must have {', '.join(map(str, DISTORTION_LENGTHS[:-1]))} or "
+            f"{DISTORTION_LENGTHS[-1]} coefficients")
 
 
 def _unit_quaternion(value: list[float]) -> str | None:
@@ -139,7 +147,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("camera.intrinsics", list, [500.0, 500.0, 320.0, 240.0], "fallback fx, fy, cx, cy "
               "(pixels) until a CameraInfo arrives", length=4),
     ParamSpec("camera.distortion", list, [0.0, 0.0, 0.0, 0.0, 0.0], "fallback distortion D "
-              "(plumb_bob k1, k2, p1, p2, k3)"),
+              "(plumb_bob k1, k2, p1, p2, k3; or rational_polynomial's 8, 12 or 14)",
+              _distortion),
     ParamSpec("camera.min_score", float, 0.3, "detections with a lower detector score are ignored",
               _non_negative),
     ParamSpec("camera.person_height", float, 1.75, "typical height of a person, for the box-size "

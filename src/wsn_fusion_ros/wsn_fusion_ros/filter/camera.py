@@ -17,6 +17,22 @@ from scipy.spatial.transform import Rotation
 
 # OpenCV's default 5 iterations leave pixels of error near the corners of strongly distorted lenses.
 UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-9)
+DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)  # the coefficient counts OpenCV's model takes
+DISTORTION_MODELS = ("", "plumb_bob", "rational_polynomial")  # CameraInfo models that are it
+
+
+def camera_info_problem(K: Sequence[float], D: Sequence[float], distortion_model: str) -> str | None:
+    """Why a CameraInfo's intrinsics cannot be used, or None: `non_finite` K or D, `uncalibrated`
+    (zero focal lengths: a camera without a calibration), `unsupported_distortion` (another
+    model, e.g. a fisheye's equidistant, or a coefficient count OpenCV does not take)."""
+    k, d = np.asarray(K, dtype=float), np.asarray(D, dtype=float)
+    if not (np.isfinite(k).all() and np.isfinite(d).all()):
+        return "non_finite"
+    if len(k) != 9 or k[0] <= 0.0 or k[4] <= 0.0:
+        return "uncalibrated"
+    if distortion_model not in DISTORTION_MODELS or len(d) not in DISTORTION_LENGTHS:
+        return "unsupported_distortion"
+    return None
 
 
 @dataclass(frozen=True)
