@@ -43,6 +43,16 @@ def test_foreign_cloud_is_rejected_with_reason():
         detections.decode(cloud)
 
 
+@pytest.mark.parametrize("step, offset", [(8, 16), (20, 40), (20, -4), (2, 0)])
+def test_a_field_outside_the_point_is_a_format_error_not_a_crash(step, offset):
+    """numpy raised ValueError on such a cloud, which fusion_node did not catch."""
+    cloud = detections.encode(BOXES, Header(), detections.rclpy_types())
+    cloud.point_step = step
+    cloud.fields[4].offset = offset
+    with pytest.raises(detections.DetectionsFormatError, match="outside"):
+        detections.decode(cloud)
+
+
 def test_corner_conversion_inverts():
     box = detections.Box.from_corner(100, 50, 40, 120, 0.7)
     assert np.allclose(box.corner, (100, 50))

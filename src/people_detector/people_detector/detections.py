@@ -100,8 +100,12 @@ def decode(cloud: Any) -> list[Box]:
     if missing:
         raise DetectionsFormatError(f"detections cloud lacks float32 field(s) {', '.join(missing)}")
     step = int(cloud.point_step)
+    outside = [name for name, offset in offsets.items() if not 0 <= offset <= step - 4]
+    if outside:
+        raise DetectionsFormatError(f"detections cloud field(s) {', '.join(outside)} lie outside "
+                                    f"its {step}-byte point")
     raw = bytes(cloud.data)
-    if step < 4 or len(raw) < count * step:
+    if len(raw) < count * step:
         raise DetectionsFormatError(f"detections cloud has {len(raw)} bytes, needs {count} x {step}")
     endian = ">" if cloud.is_bigendian else "<"
     dtype = np.dtype({"names": list(offsets), "formats": [endian + "f4"] * len(offsets),
