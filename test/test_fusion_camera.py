@@ -8,6 +8,7 @@ from people_detector.detections import Box
 from wsn_fusion_ros.filter.camera import CameraModel, camera_info_problem, look_at_orientation
 from wsn_fusion_ros.filter.camera_measurement import (PROBLEMS, observe_box, observe_frame,
                                                       prepare_boxes)
+from wsn_fusion_ros.overlay import TAG_COLOUR, draw_tag
 from wsn_fusion_ros.params import CameraConfig
 
 K = [500.0, 0, 320.0, 0, 510.0, 240.0, 0, 0, 1]
@@ -210,3 +211,14 @@ def test_mahalanobis_distances_of_a_frame_are_each_boxes_own_for_each_tag():
         assert seen[0].distances[0] != pytest.approx(seen[1].distances[0])
 
 
+def test_the_tag_overlay_draws_a_tag_in_view_and_skips_one_that_projects_far_off_the_frame():
+    """A tag just in front of the camera's plane projects to pixels beyond OpenCV's int32: the
+    debug image's callback raised on it."""
+    camera = aligned()
+    frame = draw_tag(np.zeros((480, 640, 3), np.uint8), camera, np.array([1.25, 0, 5.0, 0]), 1.0,
+                     "tag_1")
+    (u, v), _ = camera.project(np.array([1.25, 5.0, 1.0]))
+    assert tuple(frame[int(round(v)), int(round(u))]) == TAG_COLOUR
+    beside = draw_tag(np.zeros((480, 640, 3), np.uint8), camera,
+                      np.array([2.25, 0, -1.0 + 1e-9, 0]), 1.0, "tag_1")
+    assert beside.max() == 0

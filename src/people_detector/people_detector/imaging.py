@@ -97,12 +97,25 @@ def bgr_to_compressed(frame: np.ndarray, fmt: str = "jpeg", jpeg_quality: int = 
     return encoded.tobytes()
 
 
+DRAW_LIMIT_PX = 1e5  # OpenCV draws int32 pixels; anything this far off the frame is not drawn
+
+
+def drawable(x: float, y: float) -> tuple[int, int] | None:
+    """(x, y) as the integer pixel OpenCV draws at, or None when it is not finite or further off
+    the frame than DRAW_LIMIT_PX (a point near the camera's plane projects to huge pixels)."""
+    if not (abs(x) <= DRAW_LIMIT_PX and abs(y) <= DRAW_LIMIT_PX):  # NaN too
+        return None
+    return int(round(x)), int(round(y))
+
+
 def draw_boxes(frame: np.ndarray, boxes: Any) -> np.ndarray:
     """Copy of `frame` with each box drawn in green and its score written above it."""
     canvas = frame.copy()
     for box in boxes:
         x, y = box.corner
-        top_left, bottom_right = (int(round(x)), int(round(y))), (int(round(x + box.width)), int(round(y + box.height)))
+        top_left, bottom_right = drawable(x, y), drawable(x + box.width, y + box.height)
+        if top_left is None or bottom_right is None:
+            continue
         cv2.rectangle(canvas, top_left, bottom_right, (0, 255, 0), 2)
         cv2.putText(canvas, f"{box.score:.2f}", (top_left[0], max(top_left[1] - 4, 10)),
                     cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 255, 0), 1, cv2.LINE_AA)
