@@ -48,6 +48,10 @@ def test_node_section_overrides_wildcard(tmp_path):
      "camera.track_unbound_frames"),
     ({"anchors": ANCHORS, "camera": {**CAMERA, "distortion": [-0.05, 0.01, 0.0]}},
      "camera.distortion"),  # OpenCV would raise at the first box
+    ({"anchors": ANCHORS, "camera": {**CAMERA, "intrinsics": [0.0, 0.0, 320.0, 240.0]}},
+     "camera.intrinsics"),  # a singular K: back-projection would raise
+    ({"anchors": ANCHORS, "camera": CAMERA, "tag_ids": ["tag 1"]}, "tag_ids"),  # no topic name
+    ({"anchors": ANCHORS, "camera": CAMERA, "tag_ids": ["tag_1", "tag_1"]}, "tag_ids"),
 ])
 def test_bad_parameter_is_named(tmp_path, parameters, name):
     with pytest.raises(ParamError) as error:

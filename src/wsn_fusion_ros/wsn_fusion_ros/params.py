@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -18,6 +19,7 @@ import yaml
 from .filter.camera import DISTORTION_LENGTHS
 
 NODE_NAME = "fusion_node"
+TAG_ID = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # a ROS 2 name token: tags/<tag_id>/ranges
 ANCHOR_PREFIX = "anchors."
 EXTRA_CAMERA_PREFIX = "cameras."
 ZONE_PREFIX = "registration.zones."
@@ -55,6 +57,10 @@ def _non_negative(value: float) -> str | None:
 
 def _one_of(options: tuple[str, ...]) -> Callable[[Any], str | None]:
     return lambda value: None if value in options else f"must be one of {', '.join(options)}"
+
+
+def _focal_lengths(value: list[float]) -> str | None:
+    return None if value[0] > 0 and value[1] > 0 else "fx and fy must be > 0"
 
 
 def _distortion(value: list[float]) -> str | None:
@@ -145,7 +151,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("camera.orientation", list, [0.5, -0.5, 0.5, -0.5], "optical frame orientation in the "
               "world, quaternion (x, y, z, w)", _unit_quaternion, length=4),
     ParamSpec("camera.intrinsics", list, [500.0, 500.0, 320.0, 240.0], "fallback fx, fy, cx, cy "
-              "(pixels) until a CameraInfo arrives", length=4),
+              "(pixels) until a CameraInfo arrives", _focal_lengths, length=4),
     ParamSpec("camera.distortion", list, [0.0, 0.0, 0.0, 0.0, 0.0], "fallback distortion D "
               "(plumb_bob k1, k2, p1, p2, k3; or rational_polynomial's 8, 12 or 14)",
               _distortion),
@@ -406,8 +412,13 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
         settings = {f.split(".", 1)[1]: values[f] for f in values if f.startswith("camera.")}
         camera = CameraConfig(**{k: v for k, v in settings.items()
                                  if k not in CAMERA_POSE_KEYS and k != "enabled"})
-    if not values["tag_ids"] or not all(isinstance(t, str) and t for t in values["tag_ids"]):
-        raise ParamError("tag_ids: must be a non-empty list of tag id strings")
+    tag_ids = values["tag_ids"]
+    if not tag_ids or not all(isinstance(t, str) and TAG_ID.fullmatch(t) for t in tag_ids):
+        raise ParamError("tag_ids: must be a non-empty list of tag ids, each letters, digits and "
+                         "underscores not starting with a digit (a topic name token: "
+                         f"tags/<tag_id>/ranges), got {tag_ids}")
+    if len(set(tag_ids)) < len(tag_ids):
+        raise ParamError(f"tag_ids: each tag once, got {tag_ids}")
     plain = {k: _tuple(v) for k, v in values.items() if "." not in k}
     cameras = (_camera_specs(flat, values) if camera else ())
     from .filter.registration import registration_config  # it builds on this module
