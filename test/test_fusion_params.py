@@ -52,6 +52,9 @@ def test_node_section_overrides_wildcard(tmp_path):
      "camera.intrinsics"),  # a singular K: back-projection would raise
     ({"anchors": ANCHORS, "camera": CAMERA, "tag_ids": ["tag 1"]}, "tag_ids"),  # no topic name
     ({"anchors": ANCHORS, "camera": CAMERA, "tag_ids": ["tag_1", "tag_1"]}, "tag_ids"),
+    ({"anchors": ANCHORS, "camera": CAMERA,
+      "cameras": {"far-end": {"position": [0, 20, 1], "orientation": [0, 0, 0, 1]}}},
+     "cameras.far-end"),
 ])
 def test_bad_parameter_is_named(tmp_path, parameters, name):
     with pytest.raises(ParamError) as error:

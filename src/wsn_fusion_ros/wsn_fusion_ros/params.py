@@ -19,7 +19,7 @@ import yaml
 from .filter.camera import DISTORTION_LENGTHS
 
 NODE_NAME = "fusion_node"
-TAG_ID = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # a ROS 2 name token: tags/<tag_id>/ranges
+NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # tags/<tag_id>/ranges, <camera>/detections
 ANCHOR_PREFIX = "anchors."
 EXTRA_CAMERA_PREFIX = "cameras."
 ZONE_PREFIX = "registration.zones."
@@ -413,7 +413,7 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
         camera = CameraConfig(**{k: v for k, v in settings.items()
                                  if k not in CAMERA_POSE_KEYS and k != "enabled"})
     tag_ids = values["tag_ids"]
-    if not tag_ids or not all(isinstance(t, str) and TAG_ID.fullmatch(t) for t in tag_ids):
+    if not tag_ids or not all(isinstance(t, str) and NAME_TOKEN.fullmatch(t) for t in tag_ids):
         raise ParamError("tag_ids: must be a non-empty list of tag ids, each letters, digits and "
                          "underscores not starting with a digit (a topic name token: "
                          f"tags/<tag_id>/ranges), got {tag_ids}")
@@ -436,6 +436,10 @@ def _camera_specs(flat: Mapping[str, Any], values: Mapping[str, Any]) -> tuple[C
     names = sorted({k[len(EXTRA_CAMERA_PREFIX):].split(".")[0] for k in flat
                     if k.startswith(EXTRA_CAMERA_PREFIX)})
     for name in names:
+        if not NAME_TOKEN.fullmatch(name):
+            raise ParamError(f"{EXTRA_CAMERA_PREFIX}{name}: a camera name is a topic name token "
+                             "(letters, digits, underscores, not starting with a digit): "
+                             "<name>/detections")
         pose = {}
         for key in CAMERA_POSE_KEYS:
             full = f"{EXTRA_CAMERA_PREFIX}{name}.{key}"
