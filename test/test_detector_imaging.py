@@ -120,11 +120,12 @@ def test_debug_drawing_marks_the_box_and_leaves_the_input_alone():
     assert tuple(drawn[30, 40]) == (0, 255, 0) and drawn[55, 40].max() == 0  # edge drawn, inside empty
 
 
-def test_boxes_far_off_the_frame_are_not_drawn_instead_of_raising():
-    """OpenCV takes int32 pixels: a box at 1e30 px (finite, so a valid box) raised in the debug
-    image's callback."""
+def test_boxes_far_off_the_frame_or_no_boxes_are_not_drawn_instead_of_raising():
+    """OpenCV takes int32 pixels: a box at 1e30 px (finite, so a valid box) or a NaN one raised
+    in the debug image's callback."""
     frame = np.zeros((100, 100, 3), np.uint8)
-    far = [Box(1e30, 10.0, 5.0, 5.0), Box(10.0, 10.0, 1e12, 1e12), Box(3e9, 10.0, 5.0, 5.0)]
+    far = [Box(1e30, 10.0, 5.0, 5.0), Box(10.0, 10.0, 1e12, 1e12), Box(3e9, 10.0, 5.0, 5.0),
+           Box(float("nan"), 10.0, 5.0, 5.0), Box(50.0, 50.0, 0.0, 0.0)]
     drawn = imaging.draw_boxes(frame, [*far, Box.from_corner(20, 30, 40, 50, 0.5)])
     assert np.array_equal(drawn, imaging.draw_boxes(frame, [Box.from_corner(20, 30, 40, 50, 0.5)]))
     assert imaging.drawable(12.4, -3.6) == (12, -4) and imaging.drawable(float("nan"), 0.0) is None

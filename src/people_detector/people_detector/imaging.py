@@ -109,12 +109,13 @@ def drawable(x: float, y: float) -> tuple[int, int] | None:
 
 
 def draw_boxes(frame: np.ndarray, boxes: Any) -> np.ndarray:
-    """Copy of `frame` with each box drawn in green and its score written above it."""
+    """Copy of `frame` with each box drawn in green and its score written above it (boxes that
+    are no boxes, or far off the frame, left out)."""
     canvas = frame.copy()
     for box in boxes:
         x, y = box.corner
         top_left, bottom_right = drawable(x, y), drawable(x + box.width, y + box.height)
-        if top_left is None or bottom_right is None:
+        if not box.valid or top_left is None or bottom_right is None:
             continue
         cv2.rectangle(canvas, top_left, bottom_right, (0, 255, 0), 2)
         cv2.putText(canvas, f"{box.score:.2f}", (top_left[0], max(top_left[1] - 4, 10)),

@@ -186,8 +186,7 @@ class FusionNode(Node):
         except DetectionsFormatError:
             self.counts["rejected_detections.malformed"] += 1
             return
-        self.last_detection = time.monotonic()
-        self.last_boxes[msg.header.frame_id] = [box for box in boxes if box.valid]  # drawn
+        self.last_detection, self.last_boxes[msg.header.frame_id] = time.monotonic(), boxes
         self._publish(self.fusion.add_detections(stamp_seconds(msg.header), boxes, time.monotonic(),
                                                  msg.header.frame_id, self._ros_time()))
 
