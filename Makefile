@@ -41,6 +41,6 @@ clean:
 	rm -rf $(VENV) out build install log
 
 # Re-create the bundled simulated bags (seeded: the same data every time).
-SCENARIOS := hallway_away hallway_towards hallway_tilted hallway_two_people hallway_two_cameras car crowd
+SCENARIOS := hallway_away hallway_towards hallway_tilted hallway_two_people hallway_two_cameras car crowd corridor platform sparse
 bags: setup
 	for s in $(SCENARIOS); do rm -rf bags/$$s && $(VENV)/bin/simulate --scenario $$s --seed 1 --output bags/$$s --params-out bags/$$s.yaml || exit 1; done

@@ -46,7 +46,7 @@ from people_detector.detections import Box, encode, rclpy_types
 from wsn_fusion_ros.filter.camera import CameraModel
 from wsn_fusion_ros.graph_demo import exe, private_ros_env, process
 from wsn_fusion_ros.sim.simulate import scenario_params
-from wsn_fusion_ros.sim.simulation import SCENARIOS
+from wsn_fusion_ros.sim.scenarios import SCENARIOS
 from wsn_fusion_ros.sim.tram import AISLE_X, DOOR_WIDTH, DOORS_Y
 
 TAGS, RATE, FPS, CYCLE_S = 150, 10.0, 10.0, 40.0
@@ -258,7 +258,8 @@ def counts(diagnostics: dict[str, DiagnosticArray]) -> dict:
             total["tags"] += 1
             for key, value in values.items():
                 if key.startswith("rejected_ranges."):
-                    node_wide = key.split(".", 1)[1] in ("implausible", "stamp_future",
+                    node_wide = key.split(".", 1)[1] in ("out_of_limits", "implausible",
+                                                         "stamp_future",
                                                          "stamp_stale", "stamp_unsettled")
                     if i == 0 or not node_wide:
                         total["rejected"] += int(value)

@@ -32,7 +32,7 @@ CLK_TCK = os.sysconf("SC_CLK_TCK")
 # Range rejections fusion_node counts once for the node (before any tag's filter), repeated in
 # every tag's diagnostics status.
 NODE_WIDE_REJECTIONS = {f"rejected_ranges.{reason}"
-                        for reason in ("implausible", FUTURE, STALE, UNSETTLED)}
+                        for reason in ("out_of_limits", "implausible", FUTURE, STALE, UNSETTLED)}
 
 PoseCallback = Callable[[PoseWithCovarianceStamped], None]
 

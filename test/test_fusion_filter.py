@@ -133,7 +133,8 @@ def test_gate_rejects_5m_outlier_and_keeps_1_sigma_range():
 
 
 def test_multilateration_start_does_not_take_the_mirror_image_behind_a_wall():
-    from wsn_fusion_ros.sim.simulation import SCENARIOS, simulate
+    from wsn_fusion_ros.sim.scenarios import SCENARIOS
+    from wsn_fusion_ros.sim.simulation import simulate
 
     scenario = SCENARIOS["hallway_away"](3)  # this seed's first ranges fool a single start
     first = simulate(scenario).ranges["tag_1"][:10]
@@ -192,7 +193,8 @@ def test_range_step_is_predict_then_gated_scalar_update():
         expected = ekf.update_scalar(xp, Pp, distance - predicted_range(xp, ANCHOR, 1.0),
                                      range_jacobian(xp, ANCHOR, 1.0), variance, 10.83)
         x_new, P_new, accepted, innovation, hph = _range_step(
-            x, P, dt, 0.5, NONE, NONE, ANCHOR, NO_COLUMNS, distance, variance, 1.0, 10.83, 0.0)
+            x, P, dt, 0.5, NONE, NONE, ANCHOR[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance,
+            variance, 1.0, 10.83, 0.0)
         h = range_jacobian(xp, ANCHOR, 1.0)
         assert innovation == pytest.approx(distance - predicted_range(xp, ANCHOR, 1.0))
         assert hph == pytest.approx(h @ Pp @ h)

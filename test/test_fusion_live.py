@@ -128,11 +128,66 @@ def test_the_node_clock_going_back_restarts_the_filters():
     assert not live.fused["tag_1"].initialised
 
 
-def test_a_range_longer_than_the_site_allows_is_implausible():
+def test_a_range_outside_its_own_radio_limits_is_counted_and_ignored():
     live = _started_live()
-    assert live.max_range == pytest.approx(5.0 + 10.0)
-    assert live.add_range("tag_1", RangeMeasurement(101.1, "a", 16.0, 0.01), 101.1) == []
-    assert live.counts["rejected_ranges.implausible"] == 1
+    before = live.fused["tag_1"].x.copy()
+    for distance in (0.05, 40.0, math.inf):
+        m = RangeMeasurement(101.1, "a", distance, 0.01, min_range=0.1, max_range=30.0)
+        assert live.add_range("tag_1", m, 101.1) == []
+    assert live.counts["rejected_ranges.out_of_limits"] == 3
+    assert np.array_equal(live.fused["tag_1"].x, before)
+    inside = RangeMeasurement(101.2, "a", 2.0, 0.01, min_range=0.1, max_range=30.0)
+    assert live.add_range("tag_1", inside, 101.2)  # applied
+    unset = RangeMeasurement(101.3, "a", 40.0, 0.01, min_range=0.0, max_range=0.0)
+    live.add_range("tag_1", unset, 101.3)  # no limits given: the filter's gate judges it
+    assert live.counts["rejected_ranges.out_of_limits"] == 3
+
+
+def test_range_limits_from_the_datasheet_override_each_ranges_own():
+    config = dataclasses.replace(_started_live().config, range_limits=(0.5, 3.0))
+    live = LiveFusion(config, None, reorder_window=0.0, time_jump=1.0)
+    live.add_range("tag_1", RangeMeasurement(100.0, "a", 4.0, 0.01, max_range=100.0), 100.0)
+    live.add_range("tag_1", RangeMeasurement(100.1, "a", 2.0, 0.01, max_range=1.0), 100.1)
+    assert live.counts["rejected_ranges.out_of_limits"] == 1
+
+
+def test_no_default_assumes_where_the_tag_is_the_extent_rule_is_opt_in():
+    live = _started_live()
+    assert live.max_range == math.inf  # default: off
+    live.add_range("tag_1", RangeMeasurement(101.1, "a", 16.0, 0.01), 101.1)
+    assert live.counts["rejected_ranges.implausible"] == 0
+    config = dataclasses.replace(live.config, max_range_margin=10.0)
+    opted = LiveFusion(config, None, reorder_window=0.0, time_jump=1.0)
+    assert opted.max_range == pytest.approx(5.0 + 10.0)
+    assert opted.add_range("tag_1", RangeMeasurement(101.1, "a", 16.0, 0.01), 101.1) == []
+    assert opted.counts["rejected_ranges.implausible"] == 1
+
+
+def test_a_tag_60_m_from_a_2_m_cluster_of_anchors_is_tracked():
+    """Anchors on a vehicle, the tag walking 60 m away: the extent rule rejected every range."""
+    anchors = {"a": (0.0, 0.0, 1.5), "b": (2.0, 0.0, 1.2), "c": (0.0, 2.0, 1.8),
+               "d": (2.0, 2.0, 1.4)}
+    config = build_config({**{f"anchors.{k}": list(v) for k, v in anchors.items()},
+                           "camera.enabled": False, "range_sigma": 0.1})
+    live = LiveFusion(config, None, reorder_window=0.0, time_jump=1.0)
+    rng = np.random.default_rng(3)
+    outputs, truth = [], []
+    for k, t in enumerate(np.arange(0.0, 60.0, 0.03)):
+        tag = np.array([60.0 + 0.5 * t / 60.0, 1.0 + 10.0 * np.sin(t / 20.0), 1.0])
+        name = "abcd"[k % 4]
+        distance = np.linalg.norm(tag - anchors[name]) + rng.normal(0.0, 0.1)
+        m = RangeMeasurement(1000.0 + t, name, float(distance), 0.01, 0.0, 100.0)
+        step = live.add_range("tag_1", m, 1000.0 + t)
+        outputs += step
+        truth += [tag[:2]] * len(step)
+    assert live.counts["rejected_ranges.out_of_limits"] + live.counts[
+        "rejected_ranges.implausible"] == 0
+    assert live.fused["tag_1"].counts["rejected_ranges.gated"] < 0.01 * len(truth)
+    late = [(o.estimate.x[[0, 2]], p) for o, p in zip(outputs, truth)
+            if o.filter == "wsn" and o.estimate.stamp > 1020.0]
+    error = np.array([np.linalg.norm(x - p) for x, p in late])
+    radial = np.array([abs(np.linalg.norm(x - 1.0) - np.linalg.norm(p - 1.0)) for x, p in late])
+    assert len(late) > 1000 and np.median(radial) < 0.3 and np.sqrt(np.mean(error**2)) < 3.0
 
 
 def test_boxes_that_are_no_boxes_are_counted_and_the_other_boxes_still_used():

@@ -70,7 +70,7 @@ def test_every_hostile_message_is_counted_by_reason(runs):
               if k.startswith(("rejected", "dropped")) and v.isdigit()}
     ranges = sum(v for k, v in counts.items() if k.startswith(("rejected_ranges", "dropped")))
     assert counts["rejected_ranges.stamp_future"] > 0 and counts["rejected_ranges.stamp_stale"] > 0
-    assert counts["rejected_ranges.invalid"] > 0 and counts["rejected_ranges.implausible"] > 0
+    assert counts["rejected_ranges.invalid"] > 0 and counts["rejected_ranges.out_of_limits"] > 0
     assert ranges >= 0.9 * sent["ranges"]  # the last ones may be in flight at the end
     assert counts["rejected_detections.malformed"] > 0
     assert counts["rejected_detections.invalid_box"] > 0

@@ -150,18 +150,18 @@ def test_a_range_too_long_for_its_innovation_gets_the_huber_weight():
     anchor, variance, k = np.array([0.0, 0.0, 2.0]), 0.09, 1.5
     for excess in (-0.5, 0.1, 0.5):  # a short one and one within k sigma: the plain update
         distance = float(np.linalg.norm([2.0, 3.0, -1.0])) + excess
-        plain = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor, NO_COLUMNS, distance, variance,
+        plain = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance, variance,
                             1.0, 0.0, 0.0)
-        robust = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor, NO_COLUMNS, distance, variance,
+        robust = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance, variance,
                              1.0, 0.0, k)
         e = plain[3] / np.sqrt(plain[4] + variance)
         if e <= k:
             assert np.array_equal(plain[0], robust[0]) and np.array_equal(plain[1], robust[1])
             continue
-        expected = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor, NO_COLUMNS, distance,
+        expected = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance,
                                variance * e / k, 1.0, 0.0, 0.0)
         assert np.allclose(robust[0], expected[0]) and np.allclose(robust[1], expected[1])
-    gated = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor, NO_COLUMNS, distance + 3.0, variance,
+    gated = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance + 3.0, variance,
                         1.0, 10.83, k)
     assert not gated[2]  # the gate judges the unweighted innovation
 

@@ -360,7 +360,7 @@ def _spin(executor, seconds):
 
 def test_tram_stop_scenario_people_and_params():
     from wsn_fusion_ros.sim.simulate import scenario_params
-    from wsn_fusion_ros.sim.simulation import SCENARIOS
+    from wsn_fusion_ros.sim.scenarios import SCENARIOS
     from wsn_fusion_ros.sim.tram import CAR_WIDTH
 
     for seed in (1, 2):

@@ -17,7 +17,8 @@ from . import cli
 from .evaluate import evaluate
 from .graph_demo import emulator_through_driver, play_through_fusion
 from .sim.simulate import scenario_params, write_bag
-from .sim.simulation import SCENARIOS, simulate
+from .sim.scenarios import SCENARIOS
+from .sim.simulation import simulate
 
 PROG = "demo"
 RUNS = ("hallway_away", "hallway_towards")

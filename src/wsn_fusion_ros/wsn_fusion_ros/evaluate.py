@@ -113,7 +113,7 @@ def _mean(per_tag: dict, name: str) -> dict:
 def _counts(c: Counter, data: BagData) -> dict:
     rejected_ranges = sum(v for k, v in c.items() if k.startswith("rejected_ranges"))
     return {
-        "ranges": c["ranges"] + rejected_ranges,
+        "ranges": sum(len(ranges) for ranges in data.ranges.values()),
         "detections": len(data.frames) + data.malformed_detections,
         "camera_updates": c["camera_updates"],
         "rejected_ranges": rejected_ranges,

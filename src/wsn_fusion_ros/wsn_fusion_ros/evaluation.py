@@ -89,9 +89,11 @@ def load_bag(path: str | Path, tag_ids: Sequence[str]) -> BagData:
 
 
 def range_from_msg(msg: Any) -> RangeMeasurement:
-    """A sensor_msgs/Range (rclpy or rosbags) as a RangeMeasurement; frame_id names the anchor."""
+    """A sensor_msgs/Range (rclpy or rosbags) as a RangeMeasurement; frame_id names the anchor,
+    min_range / max_range are the radio's limits."""
     return RangeMeasurement(bagio.stamp_seconds(msg.header), msg.header.frame_id,
-                            float(msg.range), float(msg.variance))
+                            float(msg.range), float(msg.variance), float(msg.min_range),
+                            float(msg.max_range))
 
 
 def _add_frame(data: BagData, cloud: Any) -> bool:

@@ -69,6 +69,13 @@ def _distortion(value: list[float]) -> str | None:
             f"{DISTORTION_LENGTHS[-1]} coefficients")
 
 
+def _range_limits(value: list[float]) -> str | None:
+    low, high = value
+    if low == high == 0.0:
+        return None
+    return None if 0.0 <= low < high else "must be [0, 0] or [min, max] with 0 <= min < max"
+
+
 def _unit_quaternion(value: list[float]) -> str | None:
     return None if abs(np.linalg.norm(value) - 1.0) < 1e-3 else "must be a unit quaternion (x, y, z, w)"
 
@@ -84,8 +91,13 @@ SCHEMA: tuple[ParamSpec, ...] = (
               _positive),
     ParamSpec("range_sigma", float, 0.3, "range standard deviation when a Range has no variance, m",
               _positive),
-    ParamSpec("max_range_margin", float, 10.0, "a range longer than the anchors' extent (the "
-              "diagonal of their bounding box) plus this margin is implausible and rejected, m",
+    ParamSpec("range_limits", list, [0.0, 0.0], "shortest and longest valid range (m), as the "
+              "radio's datasheet gives them; a range outside is rejected (out_of_limits). [0, 0]: "
+              "each Range's own min_range / max_range (a Range with max_range <= min_range gives "
+              "none)", _range_limits, length=2),
+    ParamSpec("max_range_margin", float, 0.0, "opt-in plausibility rule that assumes the tag "
+              "stays near the anchors: a range longer than their extent (the diagonal of their "
+              "bounding box) plus this margin (m) is rejected (implausible); 0: off",
               _non_negative),
     ParamSpec("max_future_s", float, 1.0, "a stamp more than this (s) ahead of what its source's "
               "clock offset predicts is rejected (stamp_future)", _positive),
@@ -341,7 +353,8 @@ class FusionConfig:
     gate_camera_radio_chi2: float = 1.64
     integrity_radio_silence: float = 0.0
     cameras: tuple[CameraSpec, ...] = ()
-    max_range_margin: float = 10.0
+    max_range_margin: float = 0.0
+    range_limits: tuple[float, float] = (0.0, 0.0)
     max_future_s: float = 1.0
     max_age_s: float = 3.0
     registration: Any = None  # registration.RegistrationConfig, or None without zones
@@ -349,7 +362,10 @@ class FusionConfig:
 
     @property
     def max_range(self) -> float:
-        """Longest plausible range, m: the anchors' bounding-box diagonal plus the margin."""
+        """Longest plausible range (m) of the opt-in extent rule: the anchors' bounding-box
+        diagonal plus `max_range_margin`; inf while the rule is off (margin 0)."""
+        if self.max_range_margin <= 0.0:
+            return math.inf
         corners = np.array(list(self.anchors.values()), dtype=float)
         return float(np.linalg.norm(corners.max(axis=0) - corners.min(axis=0))
                      + self.max_range_margin)

@@ -18,12 +18,15 @@ from . import lever_arm
 from .motion import STATE_DIM
 
 NO_COLUMNS = np.zeros(0, dtype=np.int64)
+BIAS, SHARED, OWN = range(3)  # what an error column of a range is (range_errors.error_weights)
 
 
 class ErrorStates:
     """The layout of the states after the motion state: the range bias state(s) (`bias`: one
-    `common` to all anchors, one `per_anchor`, or `none`) and, with `correlated_sigma` > 0, one
-    correlated-error state per anchor. `columns[anchor]` are the states its ranges include.
+    `common` to all anchors, one `per_anchor`, or `none`) and, with `correlated_sigma` > 0, the
+    correlated errors: one state all anchors share and one of each anchor's own (module
+    range_errors says how a range mixes them). `columns[anchor]` are the states its ranges
+    include, `kinds[anchor]` what each is (BIAS, SHARED, OWN).
     With `lever_sigma` > 0 (m, their prior sigma) the two lever-arm states of module lever_arm
     follow, which no range includes (`lever`: the first one's column)."""
 
@@ -32,27 +35,40 @@ class ErrorStates:
         anchors = list(anchor_ids)
         states: list[tuple[float, float, float]] = []  # (decay rate 1/s, noise, prior variance)
         columns: dict[str, list[int]] = {anchor: [] for anchor in anchors}
+        kinds: dict[str, list[int]] = {anchor: [] for anchor in anchors}
         correlated: list[int] = []
+        with_correlated = config is not None and config.correlated_sigma > 0.0
+        correlated_state = ((1.0 / config.correlated_time, config.correlated_sigma**2,
+                             config.correlated_sigma**2) if with_correlated else None)
         self.bias = "none" if config is None or config.bias_sigma <= 0.0 else config.bias
         bias_state = (0.0, config.bias_walk**2, config.bias_sigma**2) if config else None
         if self.bias == "common":
             states.append(bias_state)
             for anchor in anchors:
                 columns[anchor].append(STATE_DIM)
+                kinds[anchor].append(BIAS)
+        if with_correlated:  # the part of the correlated error all anchors share
+            correlated.append(STATE_DIM + len(states))
+            for anchor in anchors:
+                columns[anchor].append(STATE_DIM + len(states))
+                kinds[anchor].append(SHARED)
+            states.append(correlated_state)
         for anchor in anchors:
             if self.bias == "per_anchor":
                 columns[anchor].append(STATE_DIM + len(states))
+                kinds[anchor].append(BIAS)
                 states.append(bias_state)
-            if config is not None and config.correlated_sigma > 0.0:
+            if with_correlated:
                 columns[anchor].append(STATE_DIM + len(states))
+                kinds[anchor].append(OWN)
                 correlated.append(STATE_DIM + len(states))
-                states.append((1.0 / config.correlated_time, config.correlated_sigma**2,
-                               config.correlated_sigma**2))
+                states.append(correlated_state)
         self.lever: int | None = None  # first of the two lever-arm states (module lever_arm)
         if lever_sigma > 0.0:
             self.lever = STATE_DIM + len(states)
             states += [(0.0, lever_arm.WALK, lever_sigma**2)] * 2
         self.columns = {anchor: np.array(cols, dtype=np.int64) for anchor, cols in columns.items()}
+        self.kinds = {anchor: np.array(k, dtype=np.int64) for anchor, k in kinds.items()}
         self.shared_columns = np.array([*range(STATE_DIM), *correlated], dtype=np.int64)
         table = np.array(states, dtype=float).reshape(-1, 3)
         self.decay, self.noise, self.prior_variance = (np.ascontiguousarray(table[:, k])
@@ -83,7 +99,7 @@ class ErrorStates:
         without bias states; the same for all anchors with a common bias)."""
         if self.bias == "none":
             return 0.0, 0.0
-        column = self.columns[anchor][0]
+        column = self.columns[anchor][self.kinds[anchor] == BIAS][0]
         return float(x[column]), float(np.sqrt(P[column, column]))
 
     def biases(self, x: np.ndarray, P: np.ndarray) -> dict[str, tuple[float, float]]:

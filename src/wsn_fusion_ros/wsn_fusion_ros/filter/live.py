@@ -7,7 +7,9 @@ sequential mode the boxes of a frame are shared out by association.assign_detect
 than what was already applied to its tag (a frame: to every tag) is dropped and counted; ranges
 of other tags do not make it late. Before that, each stamp is judged against
 the node's clock (module `stamps`; in `evaluate` the bag's log time is the clock) and each range
-against the site's extent; what fails is rejected with a counted reason. Time goes back when the
+against the radio's limits (the Range's own min_range / max_range, or `range_limits`), never
+against where the anchors are unless the opt-in extent rule is set; what fails is rejected with
+a counted reason. Time goes back when the
 node's clock does by more than `time_jump` seconds: every filter starts again, as
 robot_localization's reset_on_time_jump. When one source's clock has stepped (a looped bag on
 wall time, a device reset) that source's offset is learned anew and, for a tag's ranges, that
@@ -110,7 +112,10 @@ class LiveFusion:
         `arrival` paces the reorder window (a monotonic clock, s); `clock` is the node's clock
         at arrival that stamps are judged against (ROS time, s; default: `arrival`).
         """
-        if m.distance > self.max_range:  # inf too; NaN and negatives: the tracker counts them invalid
+        if m.outside_limits(self.config.range_limits):
+            self.counts["rejected_ranges.out_of_limits"] += 1
+            return []
+        if m.distance > self.max_range:  # the opt-in extent rule; NaN: the tracker counts it
             self.counts["rejected_ranges.implausible"] += 1
             return []
         return self._add(m.stamp, RANGE, (tag_id, m), arrival, clock, f"tags/{tag_id}/ranges")

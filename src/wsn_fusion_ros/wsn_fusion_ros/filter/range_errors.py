@@ -6,7 +6,14 @@ A range from the tag to anchor a is modelled as d = |s - a| + b_a + c_a + w (Eq.
   either one state per anchor or one `common` to all anchors of the tag (the tag's antenna
   delay; the anchors' differences then count as correlated error);
 - c_a, a correlated error (multipath that changes as the tag moves): a first-order Gauss-Markov
-  process with stationary sigma `correlated_sigma` (m) and time constant `correlated_time` (s);
+  process with stationary sigma `correlated_sigma` (m) and time constant `correlated_time` (s).
+  Links whose paths leave the tag in the same direction share their multipath (the body, the
+  floor and walls near the tag), links in different directions do not: c_a = g_a c + sqrt(1 -
+  g_a^2) e_a, with c shared by all anchors, e_a the anchor's own (both Gauss-Markov, as above)
+  and g_a = clip(u_a . mean(u), 0, 1) for u the unit directions from the predicted tag to the
+  anchors. So anchors in a cluster far away (a vehicle, one end of a corridor) see one common
+  error, which leaves their range differences, the tag's bearing, free; anchors around the tag
+  see errors of their own. No setting says which site it is: the geometry does;
 - w, white noise whose variance `NoiseLearner` learns per anchor from the innovations.
 b_a and c_a are states appended to the motion state (module error_states), so the position
 covariance carries their uncertainty: ranges at 100 Hz cannot average away an error that is the
@@ -22,6 +29,9 @@ c follows the priors: `correlated_sigma` and `correlated_time` are settings, not
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+from .error_states import BIAS, SHARED
 
 
 class NoiseLearner:
@@ -50,3 +60,28 @@ class NoiseLearner:
     def sigmas(self) -> dict[str, float]:
         """{anchor: learned white range sigma, m}."""
         return {anchor: float(np.sqrt(v)) for anchor, v in self.learned.items()}
+
+
+@njit(cache=True)
+def error_weights(position, anchors, anchor_index, kinds, tag_height):  # pragma: no cover
+    """How a range to anchor `anchor_index` (a row of `anchors`, m) includes its error states
+    of `kinds` (error_states.BIAS, SHARED, OWN) with the tag at `position` (x, y; m): 1 for a
+    bias, g_a for the shared correlated error, sqrt(1 - g_a^2) for the anchor's own (module
+    docstring)."""
+    n = anchors.shape[0]
+    directions = np.empty((n, 3))
+    mean = np.zeros(3)
+    for k in range(n):
+        d = anchors[k] - np.array([position[0], position[1], tag_height])
+        directions[k] = d / max(np.sqrt(np.sum(d * d)), 1e-9)
+        mean += directions[k] / n
+    share = min(1.0, max(0.0, np.sum(directions[anchor_index] * mean)))
+    weights = np.empty(kinds.shape[0])
+    for k in range(kinds.shape[0]):
+        if kinds[k] == BIAS:
+            weights[k] = 1.0
+        elif kinds[k] == SHARED:
+            weights[k] = share
+        else:
+            weights[k] = np.sqrt(1.0 - share * share)
+    return weights

@@ -28,18 +28,32 @@ from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObserv
 from .image_tracks import FrameTracks, TrackBinding
 from ..params import FusionConfig
 from .error_states import NO_COLUMNS, ErrorStates
-from .range_errors import NoiseLearner
+from .range_errors import NoiseLearner, error_weights
 from .ranges import multilaterate, predicted_range, range_jacobian
 
 
 @dataclass(frozen=True)
 class RangeMeasurement:
-    """One range from the tag to an anchor: stamp (s), anchor frame id, metres, variance (m^2)."""
+    """One range from the tag to an anchor: stamp (s), anchor frame id, metres, variance (m^2),
+    and the radio's own limits (m; sensor_msgs/Range min_range, max_range) a valid one lies in."""
 
     stamp: float
     anchor_id: str
     distance: float
     variance: float
+    min_range: float = 0.0
+    max_range: float = math.inf
+
+    def outside_limits(self, limits: tuple[float, float] = (0.0, 0.0)) -> bool:
+        """Whether the distance lies outside `limits` (m), or with (0, 0) outside the range's
+        own; own limits with max_range <= min_range (or not finite) are none. NaN is not
+        outside: the tracker counts it invalid."""
+        low, high = limits
+        if low == high == 0.0:
+            low, high = self.min_range, self.max_range
+            if not (math.isfinite(low) and high > low):
+                return False
+        return self.distance < low or self.distance > high
 
 
 class Estimate(NamedTuple):
@@ -107,6 +121,8 @@ class TagTracker:
         guarded = self.cameras and config.integrity_chi2 > 0.0 and config.mode == "sequential"
         self.radio = radio if guarded else None
         self.anchors = {k: np.asarray(v, dtype=float) for k, v in config.anchors.items()}
+        self.anchor_rows = np.array(list(self.anchors.values())).reshape(-1, 3)
+        self.anchor_index = {anchor: k for k, anchor in enumerate(self.anchors)}
         sequential = config.mode == "sequential" and config.range_errors is not None
         errors = config.range_errors if sequential else None
         if errors is not None and self.radio is not None:  # the twin learns the biases: a
@@ -401,8 +417,9 @@ class TagTracker:
         variance = self._variance(m) + bias_variance
         self.x, self.P, accepted, innovation, hph = _range_step(
             self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.errors.decay,
-            self.errors.noise, self.anchors[m.anchor_id], self.errors.columns[m.anchor_id],
-            distance, variance, cfg.tag_height, gate, self.huber_k)
+            self.errors.noise, self.anchor_rows, self.anchor_index[m.anchor_id],
+            self.errors.columns[m.anchor_id], self.errors.kinds[m.anchor_id], distance, variance,
+            cfg.tag_height, gate, self.huber_k)
         self.stamp = m.stamp
         if not accepted:
             self.counts["rejected_ranges.gated"] += 1
@@ -547,21 +564,25 @@ def _usable_boxes(problems, offered, twin_problems, twin_distances, gate):  # pr
 
 
 @njit(cache=True)
-def _range_step(x, P, dt, q, error_decay, error_noise, anchor, error_columns, distance, variance,
-                tag_height, gate, huber_k):  # pragma: no cover
-    """Sequential mode for one range, compiled as one kernel: predict to its stamp (Eq. 7),
-    linearise the range model there (Eq. 12-13, plus the anchor's error states at
-    `error_columns`), gated scalar update; (x, P, accepted, innovation, h P h^T before it).
+def _range_step(x, P, dt, q, error_decay, error_noise, anchors, anchor_index, error_columns,
+                error_kinds, distance, variance, tag_height, gate, huber_k):  # pragma: no cover
+    """Sequential mode for one range to anchor `anchor_index` (a row of `anchors`), compiled as
+    one kernel: predict to its stamp (Eq. 7), linearise the range model there (Eq. 12-13, plus
+    the anchor's error states at `error_columns`, of `error_kinds`, weighted as
+    range_errors.error_weights), gated scalar update; (x, P, accepted, innovation, h P h^T
+    before it).
 
     A range longer than predicted by e > `huber_k` innovation sigmas (an excess path: multipath
     only ever lengthens a range) gets the Huber weight k / e: its variance is scaled by e / k,
     so it pulls like one at k sigma would (0: off). The gate judges the unweighted innovation."""
     x, P = motion.predict(x, P, dt, q, error_decay, error_noise)
+    anchor = anchors[anchor_index]
     h = range_jacobian(x, anchor, tag_height)
     residual = distance - predicted_range(x, anchor, tag_height)
-    for column in error_columns:
-        h[column] = 1.0
-        residual -= x[column]
+    weights = error_weights(x[np.array([0, 2])], anchors, anchor_index, error_kinds, tag_height)
+    for k in range(error_columns.shape[0]):
+        h[error_columns[k]] = weights[k]
+        residual -= weights[k] * x[error_columns[k]]
     hph = 0.0
     for i in range(x.shape[0]):
         for j in range(x.shape[0]):
@@ -607,7 +628,8 @@ def compile_kernels() -> None:
     for twin in (NO_TWIN, (np.zeros(1, dtype=np.int64), np.ones(1))):
         _usable_boxes(np.zeros(1, dtype=np.int64), np.ones(1, dtype=bool), *twin, 1.0)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
-    _range_step(x, P, 0.1, 0.1, none, none, anchor, NO_COLUMNS, 1.0, 1.0, 1.0, 0.0, 0.0)
+    _range_step(x, P, 0.1, 0.1, none, none, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, 1.0, 1.0,
+                1.0, 0.0, 0.0)
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
                    1.0, *NO_CAMERA_ROWS)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement

@@ -16,7 +16,10 @@ from ..bag import bagio
 from .. import cli
 from .identity import identity_rows, write_identity
 from ..params import NODE_NAME
-from .simulation import SCENARIOS, Scenario, SimulatedRun, simulate
+from .deployments import with_uwb_errors
+from .scenarios import SCENARIOS
+from .simulation import Scenario, SimulatedRun, simulate
+from .uwb import RANGE_LIMIT
 from .tram import registration_params as tram_registration
 
 # registration.* params (zones, interior) of the scenarios that have a vehicle
@@ -35,7 +38,7 @@ def header(stamp: float, frame_id: str) -> Any:
 
 def _range_msg(m: Any) -> Any:
     return T["sensor_msgs/msg/Range"](header=header(m.stamp, m.anchor_id), radiation_type=2,
-                                      field_of_view=2 * np.pi, min_range=0.0, max_range=100.0,
+                                      field_of_view=2 * np.pi, min_range=0.0, max_range=RANGE_LIMIT,
                                       range=m.distance, variance=m.variance)
 
 
@@ -99,7 +102,7 @@ def scenario_params(scenario: Scenario, mode: str = "sequential") -> dict:
         "tag_ids": list(scenario.tag_ids),
         "tag_height": scenario.tag_height,
         "mode": mode,
-        "range_sigma": scenario.range_sigma,
+        "range_sigma": scenario.datasheet_sigma,
         "anchors": {k: [float(v) for v in xyz] for k, xyz in scenario.anchors.items()},
         "camera": {
             "frame_id": "camera_optical",
@@ -137,10 +140,16 @@ def main(argv: list[str] | None = None) -> int:
                         "<output>.yaml)")
     parser.add_argument("--identity-out", type=Path, help="identity CSV to write, whose each box "
                         "is (default: <output>.identity.csv)")
+    parser.add_argument("--range-errors", choices=("scenario", "uwb"), default="scenario",
+                        help="the scenario's own range errors, or uwb: as real UWB has them "
+                        "(per-anchor biases 0.1-0.3 m, correlated errors with time constants "
+                        "0.5-3 s, NLOS excess paths; module sim.uwb)")
     args = parser.parse_args(cli.strip_ros_args(sys.argv[1:] if argv is None else argv))
 
     def body() -> None:
         scenario = SCENARIOS[args.scenario](args.seed)
+        if args.range_errors == "uwb" and scenario.uwb is None:
+            scenario = with_uwb_errors(scenario)
         run = simulate(scenario)
         write_bag(run, args.output)
         params_path = args.params_out or args.output.with_suffix(".yaml")

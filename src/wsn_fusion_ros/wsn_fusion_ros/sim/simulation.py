@@ -4,7 +4,8 @@ The paper's experiment (Sec. V, Fig. 4): a hallway 2.5 m x 20 m with five anchor
 and a camera at one end looking down it (image plane parallel to x); a person walks away from the
 camera (Fig. 4b) or towards it (Fig. 4c), weaving a little, the tag in the right hand. Beyond the
 paper: a tilted corner camera, a second (untagged) person with more clutter, and a public-transport
-car with ten tagged passengers walking in and out under a ceiling camera.
+car with ten tagged passengers walking in and out under a ceiling camera. The scenario registry
+is module `scenarios`.
 Ranging is sequential over the anchors per tag, Gaussian noise plus positive multipath (NLOS)
 outliers; detections are the projected body centres with pixel noise and lens distortion, misses
 and false positives. The `crowd` scenario (module `crowd`) brings its own detector model: a
@@ -23,6 +24,7 @@ from people_detector.detections import Box
 from ..filter.camera import CameraModel, look_at_orientation
 from ..params import MAIN_CAMERA
 from ..filter.tracker import RangeMeasurement
+from .uwb import UwbErrors, draw_ranges
 
 START_STAMP = 1_700_000_000.0
 FALSE_POSITIVE = "false_positive"
@@ -140,6 +142,13 @@ class Scenario:
     seed: int = 1
     image_size: tuple[int, int] = (640, 480)
     detector: Callable[["Scenario", np.random.Generator], "Frames"] | None = None
+    uwb: UwbErrors | None = None  # range errors as real UWB has them (module uwb); None: the
+    # white noise and outliers above, ranging round the anchors at ranging_rate
+
+    @property
+    def datasheet_sigma(self) -> float:
+        """The range sigma (m) the radio's Ranges state, as the params' range_sigma."""
+        return self.uwb.datasheet_sigma if self.uwb else self.range_sigma
 
     @property
     def tag_ids(self) -> tuple[str, ...]:
@@ -179,6 +188,7 @@ class SimulatedRun:
     frames: list[tuple[float, list[Box], str]] = field(default_factory=list)
     identities: list[tuple[str, ...]] = field(default_factory=list)
     truth: dict[str, list[tuple[float, float, float, float]]] = field(default_factory=dict)
+    range_biases: dict[str, dict[str, float]] = field(default_factory=dict)  # m, per tag, anchor
 
 
 HALLWAY_ANCHORS = {
@@ -264,34 +274,16 @@ def hallway_two_cameras(seed: int = 1) -> Scenario:
                     seed=seed)
 
 
-def _crowd(seed: int) -> Scenario:
-    """The `crowd` scenario; imported here because its module builds on this one."""
-    from .crowd import crowd
-    return crowd(seed)
-
-
-def _tram_stop(seed: int) -> Scenario:
-    """The `tram_stop` scenario (module `tram`, which builds on this one and on `crowd`)."""
-    from .tram import tram_stop
-    return tram_stop(seed)
-
-
-SCENARIOS = {"hallway_away": lambda seed: hallway("away", seed),
-             "hallway_towards": lambda seed: hallway("towards", seed),
-             "hallway_tilted": hallway_tilted,
-             "hallway_two_people": hallway_two_people,
-             "hallway_two_cameras": hallway_two_cameras,
-             "car": car,
-             "crowd": _crowd,
-             "tram_stop": _tram_stop}
-
-
 def simulate(scenario: Scenario) -> SimulatedRun:
     """Draw one seeded run of the scenario."""
     rng = np.random.default_rng(scenario.seed)
     run = SimulatedRun(scenario)
     for person in scenario.people:
-        if person.tag_id:
+        if person.tag_id and scenario.uwb:
+            run.ranges[person.tag_id], run.range_biases[person.tag_id] = draw_ranges(
+                scenario.uwb, scenario.anchors, person, scenario.tag_height, scenario.duration,
+                START_STAMP, rng)
+        elif person.tag_id:
             run.ranges[person.tag_id] = _ranges(scenario, person, rng)
     run.frames, run.identities = (scenario.detector or _frames)(scenario, rng)
     for person in scenario.people:
