@@ -43,10 +43,15 @@ def tag_truth(run: str, tag: int) -> list[tuple[float, float, float, float]]:
     truth = []
     for row in _rows(DATA / f"motion_capture_dynamic_exp_{run}.csv"):
         centre = np.array([float(v) for v in row[1:4]])
-        # The columns are (x, y, z, w), not the README's (w, x, y, z): with that order the ranges
-        # fit the motion capture twice as well (spread 0.12 m instead of 0.24 m, all three tags).
-        quaternion_xyzw = [float(v) for v in row[4:8]]
-        tag_xyz = centre + Rotation.from_quat(quaternion_xyzw).apply(TAG_OFFSETS[tag])
+        # The columns are the README's (w, x, y, z): so read, the body's z axis points down in
+        # every frame and its x axis along the travel. The README's body frame is z-up, the
+        # motion capture's body frame turned 180 deg about x: an offset (x, y, z) is (x, -y, -z)
+        # there. bench/lias_offsets.py checks it: ranges minus truth spread 0.07-0.09 m with it
+        # (all three tags; fitted offsets agree within 1-4 cm), 0.12-0.18 m with the order
+        # (x, y, z, w) read before, which put tag 2 0.30 m off.
+        w, qx, qy, qz = (float(v) for v in row[4:8])
+        x, y, z = TAG_OFFSETS[tag]
+        tag_xyz = centre + Rotation.from_quat([qx, qy, qz, w]).apply([x, -y, -z])
         truth.append((_seconds(row[0]), *tag_xyz))
     return truth
 

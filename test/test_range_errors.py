@@ -82,9 +82,10 @@ def test_predicting_several_filters_at_once_is_predicting_each():
     a = rng.normal(size=(3, n, n))
     states, covariances = rng.normal(size=(3, n)), a @ a.transpose(0, 2, 1) + np.eye(n)
     dts = np.array([0.0, 0.05, 0.3])
-    together = motion.predict_each(states, covariances, dts, 0.5, errors.decay, errors.noise)
+    noises = errors.noise * np.array([1.0, 2.0, 3.0])[:, None]  # each filter its own
+    together = motion.predict_each(states, covariances, dts, 0.5, errors.decay, noises)
     for k in range(3):
-        x, P = motion.predict(states[k], covariances[k], dts[k], 0.5, errors.decay, errors.noise)
+        x, P = motion.predict(states[k], covariances[k], dts[k], 0.5, errors.decay, noises[k])
         assert np.array_equal(together[0][k], x) and np.array_equal(together[1][k], P)
     assert not np.allclose(together[1][1], together[1][2])
 
@@ -150,19 +151,19 @@ def test_a_range_too_long_for_its_innovation_gets_the_huber_weight():
     anchor, variance, k = np.array([0.0, 0.0, 2.0]), 0.09, 1.5
     for excess in (-0.5, 0.1, 0.5):  # a short one and one within k sigma: the plain update
         distance = float(np.linalg.norm([2.0, 3.0, -1.0])) + excess
-        plain = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance, variance,
-                            1.0, 0.0, 0.0)
-        robust = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance, variance,
-                             1.0, 0.0, k)
+        plain = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS,
+                            NO_COLUMNS, distance, variance, 1.0, 0.0, 0.0)
+        robust = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS,
+                             NO_COLUMNS, distance, variance, 1.0, 0.0, k)
         e = plain[3] / np.sqrt(plain[4] + variance)
         if e <= k:
             assert np.array_equal(plain[0], robust[0]) and np.array_equal(plain[1], robust[1])
             continue
-        expected = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance,
-                               variance * e / k, 1.0, 0.0, 0.0)
+        expected = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS,
+                               NO_COLUMNS, distance, variance * e / k, 1.0, 0.0, 0.0)
         assert np.allclose(robust[0], expected[0]) and np.allclose(robust[1], expected[1])
-    gated = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance + 3.0, variance,
-                        1.0, 10.83, k)
+    gated = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS,
+                        distance + 3.0, variance, 1.0, 10.83, k)
     assert not gated[2]  # the gate judges the unweighted innovation
 
 

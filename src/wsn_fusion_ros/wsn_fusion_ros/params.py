@@ -156,6 +156,14 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "variance or range_sigma as given)", _non_negative),
     ParamSpec("range_errors.min_sigma", float, 0.1, "floor of the learned white range noise, m",
               _positive),
+    ParamSpec("range_errors.whiteness_memory", float, 5.0, "s: time constant of the average of "
+              "successive innovations' normalised product per anchor; while it is positive "
+              "(errors last longer than the model allows: an excess path, a body in the way) the "
+              "correlated errors' variance grows by exp(whiteness_gain x average), at most 10x "
+              "(0: off)", _non_negative),
+    ParamSpec("range_errors.whiteness_gain", float, 15.0, "see whiteness_memory: how strongly "
+              "innovations that are not white raise the correlated errors' variance",
+              _non_negative),
     ParamSpec("camera.enabled", bool, True, "fuse camera detections (false: ranges only)"),
     ParamSpec("camera.frame_id", str, "camera_optical", "camera optical frame id of detections"),
     ParamSpec("camera.position", list, [0.0, 0.0, 1.0], "optical frame origin in the world, m",
@@ -307,6 +315,8 @@ class RangeErrorConfig:
     excess_huber_k: float
     noise_window: int
     min_sigma: float
+    whiteness_memory: float = 5.0
+    whiteness_gain: float = 15.0
 
 
 @dataclass(frozen=True)

@@ -73,15 +73,15 @@ def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float, error_decay: np.n
 
 @njit(cache=True)
 def predict_each(states: np.ndarray, covariances: np.ndarray, dts: np.ndarray, q: float,
-                 error_decay: np.ndarray, error_noise: np.ndarray
+                 error_decay: np.ndarray, error_noises: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
     """`predict` of several filters of one state layout (rows of `states`, with their
-    `covariances`), each by its own dt, in one compiled call (a camera frame predicts every
-    tag)."""
+    `covariances` and `error_noises`), each by its own dt, in one compiled call (a camera
+    frame predicts every tag)."""
     predicted, spread = np.empty_like(states), np.empty_like(covariances)
     for k in range(states.shape[0]):
         predicted[k], spread[k] = predict(states[k], covariances[k], dts[k], q, error_decay,
-                                          error_noise)
+                                          error_noises[k])
     return predicted, spread
 
 

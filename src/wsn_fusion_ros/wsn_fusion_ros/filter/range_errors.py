@@ -62,6 +62,39 @@ class NoiseLearner:
         return {anchor: float(np.sqrt(v)) for anchor, v in self.learned.items()}
 
 
+class CorrelationLearner:
+    """How large the correlated errors are now, from whether the innovations are white: in a
+    filter whose model fits, successive innovations of an anchor are uncorrelated (Mehra 1970),
+    whatever share of them the position's uncertainty has. Their normalised lag-one product,
+    averaged with time constant `memory` (s), raises the correlated errors' variance by
+    exp(`gain` x average) while positive (errors that last longer than the model allows: an
+    excess path, a body in the way), within [1, `limit`]."""
+
+    def __init__(self, memory: float, gain: float, limit: float = 10.0,
+                 max_gap: float = 1.0) -> None:
+        self.memory, self.gain, self.limit, self.max_gap = memory, gain, limit, max_gap
+        self.rho, self.stamp = 0.0, None
+        self.previous: dict[str, tuple[float, float]] = {}
+
+    @property
+    def scale(self) -> float:
+        """The factor on the correlated errors' variance."""
+        return float(np.clip(np.exp(self.gain * self.rho), 1.0, self.limit))
+
+    def learn(self, anchor: str, stamp: float, innovation: float, variance: float) -> float:
+        """Take in one applied range's innovation (m) and its variance (m^2, h P h^T + r);
+        returns the factor on the correlated errors' variance."""
+        z = innovation / np.sqrt(variance)
+        previous = self.previous.get(anchor)
+        self.previous[anchor] = (stamp, z)
+        if self.memory and previous is not None and stamp - previous[0] <= self.max_gap:
+            elapsed = 0.0 if self.stamp is None else max(0.0, stamp - self.stamp)
+            alpha = max(1.0 - np.exp(-elapsed / self.memory), 1e-4)
+            self.rho += alpha * (z * previous[1] - self.rho)
+            self.stamp = stamp
+        return self.scale
+
+
 @njit(cache=True)
 def error_weights(position, anchors, anchor_index, kinds, tag_height):  # pragma: no cover
     """How a range to anchor `anchor_index` (a row of `anchors`, m) includes its error states

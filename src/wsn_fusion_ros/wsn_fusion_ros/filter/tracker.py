@@ -28,7 +28,7 @@ from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObserv
 from .image_tracks import FrameTracks, TrackBinding
 from ..params import FusionConfig
 from .error_states import NO_COLUMNS, ErrorStates
-from .range_errors import NoiseLearner, error_weights
+from .range_errors import CorrelationLearner, NoiseLearner, error_weights
 from .ranges import multilaterate, predicted_range, range_jacobian
 
 
@@ -133,6 +133,10 @@ class TagTracker:
         self.noise = NoiseLearner(config.range_errors.noise_window if sequential else 0,
                                   config.range_errors.min_sigma if sequential else 0.0)
         self.huber_k = config.range_errors.excess_huber_k if sequential else 0.0
+        self.correlation = CorrelationLearner(
+            config.range_errors.whiteness_memory if sequential else 0.0,
+            config.range_errors.whiteness_gain)
+        self.correlated_noise = self.errors.noise.copy()  # at scale 1 (CorrelationLearner)
         self.counts: Counter[str] = Counter()
         self.range_window = RangeWindow(config.window_size)
         self.recent_ranges: deque[RangeMeasurement] = deque(maxlen=config.start_ranges)
@@ -426,6 +430,8 @@ class TagTracker:
             self.range_verdict = "gated"
             return self._after_rejection()
         self.noise.learn(m.anchor_id, self._given_variance(m), innovation, hph + bias_variance)
+        scale = self.correlation.learn(m.anchor_id, m.stamp, innovation, hph + variance)
+        self.errors.noise = self.correlated_noise * np.where(self.errors.decay > 0.0, scale, 1.0)
         self.last_innovation = (innovation, hph, variance)
         self.consecutive_rejections = 0
         return self._estimate()
@@ -523,7 +529,7 @@ def _predicted_together(filters: Sequence[TagTracker], stamp: float
     states, covariances = motion.predict_each(
         np.stack([f.x for f in filters]), np.stack([f.P for f in filters]),
         np.array([max(0.0, stamp - f.stamp) for f in filters]), first.config.process_noise_q,
-        first.errors.decay, first.errors.noise)
+        first.errors.decay, np.stack([f.errors.noise for f in filters]))
     priors = [Estimate(max(stamp, f.stamp), x, P, False)
               for f, x, P in zip(filters, states, covariances)]
     return priors, states, covariances
@@ -624,7 +630,7 @@ def compile_kernels() -> None:
     x, P, anchor = np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), np.ones(3)
     none = motion.NO_ERROR_STATES
     motion.predict(x, P, 0.1, 0.1, none, none)
-    motion.predict_each(x[None, :], P[None, :, :], np.full(1, 0.1), 0.1, none, none)
+    motion.predict_each(x[None, :], P[None, :, :], np.full(1, 0.1), 0.1, none, none[None, :])
     for twin in (NO_TWIN, (np.zeros(1, dtype=np.int64), np.ones(1))):
         _usable_boxes(np.zeros(1, dtype=np.int64), np.ones(1, dtype=bool), *twin, 1.0)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
