@@ -66,14 +66,15 @@ def test_anchors_in_a_far_cluster_share_their_correlated_error_anchors_around_do
 
 def test_correlated_errors_grow_only_while_the_innovations_are_not_white():
     rng = np.random.default_rng(1)
-    white, lasting = CorrelationLearner(5.0, 15.0), CorrelationLearner(5.0, 15.0)
+    learner = CorrelationLearner(5.0, 15.0)
     error = 0.0
     for k in range(3000):
         stamp = 0.03 * k
         error = 0.95 * error + np.sqrt(1 - 0.95**2) * rng.normal()
-        white.learn("a", stamp, float(rng.normal()), 1.0)
-        lasting.learn("a", stamp, error, 1.0)
-    assert white.scale < 1.5 and lasting.scale == pytest.approx(10.0)
+        learner.learn("white", stamp, float(rng.normal()), 1.0)
+        learner.learn("lasting", stamp, error, 1.0)  # a wall on this anchor's path
+    assert learner.scale("white") < 1.5 and learner.scale("lasting") == pytest.approx(10.0)
+    assert learner.scale("unseen") == 1.0 and learner.shared_scale() > 1.5
 
 
 def test_uwb_ranges_have_a_bias_per_link_gaps_and_the_radios_limits():

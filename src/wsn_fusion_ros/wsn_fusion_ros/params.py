@@ -139,7 +139,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
     # range errors (module filter.range_errors; sequential mode): learned online per anchor
     ParamSpec("range_errors.bias", str, "common", "range bias states: one common to all anchors "
               "(the tag's delay), one per_anchor, or none", _one_of(RANGE_BIASES)),
-    ParamSpec("range_errors.bias_sigma", float, 0.05, "prior standard deviation of a range bias "
+    ParamSpec("range_errors.bias_sigma", float, 0.3, "prior standard deviation of a range bias "
               "state, m (0: no bias states)", _non_negative),
     ParamSpec("range_errors.bias_walk", float, 0.0, "random-walk drift of a range bias, "
               "m/sqrt(s) (0: a constant bias)", _non_negative),
@@ -232,7 +232,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "after the track crossed into that side through one); '*': every zone that is not "
               "interior"),
     ParamSpec("registration.door_margin", float, 0.1, "m: a track crossing the interior's "
-              "boundary this close to a door line counts as through the door", _non_negative),
+              "boundary this close to a door line, plus two of the position's largest standard "
+              "deviations, counts as through the door", _non_negative),
     ParamSpec("registration.enter_probability", float, 0.73, "inside evidence accumulates while "
               "P(inside) is above this: d(evidence)/dt = logit(P) - logit(enter_probability)",
               lambda v: None if 0.5 < v < 1.0 else "must be in (0.5, 1)"),

@@ -63,36 +63,41 @@ class NoiseLearner:
 
 
 class CorrelationLearner:
-    """How large the correlated errors are now, from whether the innovations are white: in a
-    filter whose model fits, successive innovations of an anchor are uncorrelated (Mehra 1970),
-    whatever share of them the position's uncertainty has. Their normalised lag-one product,
-    averaged with time constant `memory` (s), raises the correlated errors' variance by
-    exp(`gain` x average) while positive (errors that last longer than the model allows: an
-    excess path, a body in the way), within [1, `limit`]."""
+    """How large each anchor's correlated error is now, from whether its innovations are white:
+    in a filter whose model fits, successive innovations of an anchor are uncorrelated (Mehra
+    1970), whatever share of them the position's uncertainty has. Their normalised lag-one
+    product, averaged with time constant `memory` (s), raises the variance of the anchor's own
+    correlated error by exp(`gain` x average) while positive (an error that lasts longer than
+    the model allows: a wall or a body in the way), within [1, `limit`]; the shared error's by
+    the mean of the anchors' averages."""
 
     def __init__(self, memory: float, gain: float, limit: float = 10.0,
                  max_gap: float = 1.0) -> None:
         self.memory, self.gain, self.limit, self.max_gap = memory, gain, limit, max_gap
-        self.rho, self.stamp = 0.0, None
+        self.rho: dict[str, float] = {}
         self.previous: dict[str, tuple[float, float]] = {}
 
-    @property
-    def scale(self) -> float:
-        """The factor on the correlated errors' variance."""
-        return float(np.clip(np.exp(self.gain * self.rho), 1.0, self.limit))
+    def scale(self, anchor: str) -> float:
+        """The factor on the variance of an anchor's own correlated error."""
+        return self._scale(self.rho.get(anchor, 0.0))
 
-    def learn(self, anchor: str, stamp: float, innovation: float, variance: float) -> float:
-        """Take in one applied range's innovation (m) and its variance (m^2, h P h^T + r);
-        returns the factor on the correlated errors' variance."""
+    def shared_scale(self) -> float:
+        """The factor on the variance of the correlated error all anchors share."""
+        return self._scale(sum(self.rho.values()) / len(self.rho)) if self.rho else 1.0
+
+    def _scale(self, rho: float) -> float:
+        return float(min(max(np.exp(self.gain * rho), 1.0), self.limit))
+
+    def learn(self, anchor: str, stamp: float, innovation: float, variance: float) -> None:
+        """Take in one applied range's innovation (m) and its variance (m^2, h P h^T + r)."""
         z = innovation / np.sqrt(variance)
         previous = self.previous.get(anchor)
         self.previous[anchor] = (stamp, z)
-        if self.memory and previous is not None and stamp - previous[0] <= self.max_gap:
-            elapsed = 0.0 if self.stamp is None else max(0.0, stamp - self.stamp)
-            alpha = max(1.0 - np.exp(-elapsed / self.memory), 1e-4)
-            self.rho += alpha * (z * previous[1] - self.rho)
-            self.stamp = stamp
-        return self.scale
+        elapsed = stamp - previous[0] if previous is not None else np.inf
+        if self.memory and elapsed <= self.max_gap:
+            alpha = 1.0 - np.exp(-elapsed / self.memory)
+            rho = self.rho.get(anchor, 0.0)
+            self.rho[anchor] = rho + alpha * (z * previous[1] - rho)
 
 
 @njit(cache=True)

@@ -430,11 +430,23 @@ class TagTracker:
             self.range_verdict = "gated"
             return self._after_rejection()
         self.noise.learn(m.anchor_id, self._given_variance(m), innovation, hph + bias_variance)
-        scale = self.correlation.learn(m.anchor_id, m.stamp, innovation, hph + variance)
-        self.errors.noise = self.correlated_noise * np.where(self.errors.decay > 0.0, scale, 1.0)
+        self._learn_correlation(m.anchor_id, m.stamp, innovation, hph + variance)
         self.last_innovation = (innovation, hph, variance)
         self.consecutive_rejections = 0
         return self._estimate()
+
+    def _learn_correlation(self, anchor: str, stamp: float, innovation: float,
+                           variance: float) -> None:
+        """Feed the whiteness test (CorrelationLearner) and resize the anchor's own and the
+        shared correlated error by it (this filter's own ErrorStates)."""
+        errors = self.errors
+        if errors.shared is None or not self.correlation.memory:
+            return
+        self.correlation.learn(anchor, stamp, innovation, variance)
+        own = errors.own[anchor]
+        errors.noise[own] = self.correlated_noise[own] * self.correlation.scale(anchor)
+        errors.noise[errors.shared] = (self.correlated_noise[errors.shared]
+                                       * self.correlation.shared_scale())
 
     def _after_rejection(self) -> Estimate | None:
         """Too many gated ranges in a row mean the track is lost: start again from the ranges."""
