@@ -121,3 +121,11 @@ def test_simulate_writes_any_scenario_with_real_uwb_errors(tmp_path):
     assert len(anchors) == 5  # an epoch ranges every anchor, not one anchor in turn
     assert [m.distance for m in data.ranges["tag_1"][:20]] != [
         m.distance for m in white.ranges["tag_1"][:20]]
+
+
+@pytest.mark.parametrize("limits", [[5.0, 1.0], [-1.0, 10.0], [2.0, 2.0]])
+def test_bad_range_limits_are_a_one_line_error_naming_the_parameter(limits):
+    from wsn_fusion_ros.params import ParamError, build_config
+    with pytest.raises(ParamError, match=r"^range_limits: must be \[0, 0\] or \[min, max\]"):
+        build_config({**{f"anchors.{k}": list(v) for k, v in CORRIDOR_ANCHORS.items()},
+                      "camera.enabled": False, "range_limits": limits})
