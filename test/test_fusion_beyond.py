@@ -105,6 +105,6 @@ def test_second_camera_is_used_by_frame_id_and_helps(tmp_path):
     one = evaluate(ROOT / "bags" / "hallway_two_cameras", tmp_path / "one.yaml", tmp_path / "one")
     assert both["counts"]["camera_updates"] > 1.8 * one["counts"]["camera_updates"]
     assert one["counts"]["by_reason"]["rejected_detections.unknown_camera"] > 150
-    # one camera about halves the radio's error (0.505 since the 0.3 m bias prior made the
-    # radio-only filter better: 0.421 -> 0.404 m), two do better still
+    # one camera about halves the radio's error (a little less since the range bias prior of
+    # issue 25 made the radio-only filter better: 0.421 -> 0.412 m), two do better still
     assert both["fused"]["rmse_2d"] < one["fused"]["rmse_2d"] < 0.55 * one["wsn"]["rmse_2d"]
