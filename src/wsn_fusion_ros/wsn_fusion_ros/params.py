@@ -139,7 +139,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
     # range errors (module filter.range_errors; sequential mode): learned online per anchor
     ParamSpec("range_errors.bias", str, "common", "range bias states: one common to all anchors "
               "(the tag's delay), one per_anchor, or none", _one_of(RANGE_BIASES)),
-    ParamSpec("range_errors.bias_sigma", float, 0.15, "prior standard deviation of a range bias "
+    ParamSpec("range_errors.bias_sigma", float, 0.05, "prior standard deviation of a range bias "
               "state, m (0: no bias states)", _non_negative),
     ParamSpec("range_errors.bias_walk", float, 0.0, "random-walk drift of a range bias, "
               "m/sqrt(s) (0: a constant bias)", _non_negative),
