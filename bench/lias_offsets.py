@@ -5,8 +5,9 @@ epoch, the tag is placed at centre + R(q) @ offset, and residual = range - |tag 
 Prints Markdown tables:
 1. per run and tag: residual std after removing per-anchor means, the range of those means (the
    per-anchor biases), and the RMS horizontal gap to the corrected truth, for the truth that
-   lias_to_bag.py writes now (quaternion read (x, y, z, w), README offset) and for the corrected
-   one (README order (w, x, y, z), README offset as (x, -y, -z): the rigid body's z axis points down);
+   lias_to_bag.py wrote before its fix (quaternion read (x, y, z, w), README offset) and for the
+   corrected one it writes now (README order (w, x, y, z), offset as (x, -y, -z): the rigid
+   body's z axis points down);
 2. residual std for each quaternion order and offset sign variant (biases removed);
 3. a least-squares fit (soft_l1) of the body-frame offset plus one bias per anchor, per order;
 4. per anchor, corrected truth: bias, robust spread, tails (p99 - median vs median - p1, a large
