@@ -114,14 +114,13 @@ def _door_config(**kw):
                               door_lines=tuple(shared_edges(CAR, DOOR)), **kw)
 
 
-def _feed(registrar, points, start=0.0, rate=10.0, sigma=0.3, door_sigma=0.0):
-    """Updates of a track at (x, y) points, one per 1/rate s from `start`, its largest position
-    sigma for the door test `door_sigma`; the transitions."""
+def _feed(registrar, points, start=0.0, rate=10.0, sigma=0.3):
+    """Updates of a track at (x, y) points, one per 1/rate s from `start`; the transitions."""
     cov = np.diag([sigma**2, 0.2**2])
     transitions = []
     for k, point in enumerate(points):
         p = inside_probability(point, cov, [CAR])
-        if (t := registrar.update(start + k / rate, p, point, door_sigma)):
+        if (t := registrar.update(start + k / rate, p, point)):
             transitions.append(t)
     return transitions
 
@@ -157,20 +156,6 @@ def test_a_track_that_leaves_through_a_wall_stays_registered_and_alights_through
     assert [t.event for t in transitions] == [ALIGHTED]
     assert transitions[0].crossing_stamp == pytest.approx(16.7, abs=0.1)
     assert transitions[0].stamp - transitions[0].crossing_stamp < 1.5
-
-
-def test_a_crossing_within_two_position_sigmas_of_a_door_is_through_the_door():
-    """UWB biases put a walker's crossing 0.4 m beside the door line: with the estimate's sigma
-    0.3 m that is through the door (alighted), with a certain estimate through the wall."""
-    def alights(door_sigma):
-        registrar = Registrar(_door_config(), "tag_1", "fused")
-        walk_in = [(-1.5, 15.0)] * 20 + [(x, 15.0) for x in np.linspace(-1.5, 1.3, 29)]
-        _feed(registrar, walk_in + [(1.3, 15.0)] * 40, door_sigma=door_sigma)
-        beside = DOOR[:, 1].max() + 0.4  # the door's edge plus 0.4 m
-        out = [(1.3, beside)] * 10 + [(x, beside) for x in np.linspace(1.3, -1.5, 29)]
-        events = _feed(registrar, out + [(-1.5, beside)] * 30, start=8.9, door_sigma=door_sigma)
-        return [t.event for t in events] == [ALIGHTED]
-    assert alights(0.3) and not alights(0.0)
 
 
 def test_a_brief_confident_excursion_through_the_door_does_not_toggle():

@@ -232,8 +232,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "after the track crossed into that side through one); '*': every zone that is not "
               "interior"),
     ParamSpec("registration.door_margin", float, 0.1, "m: a track crossing the interior's "
-              "boundary this close to a door line, plus two of the position's largest standard "
-              "deviations, counts as through the door", _non_negative),
+              "boundary this close to a door line counts as through the door", _non_negative),
     ParamSpec("registration.enter_probability", float, 0.73, "inside evidence accumulates while "
               "P(inside) is above this: d(evidence)/dt = logit(P) - logit(enter_probability)",
               lambda v: None if 0.5 < v < 1.0 else "must be in (0.5, 1)"),

@@ -46,7 +46,6 @@ UNKNOWN, INSIDE, OUTSIDE = "unknown", "inside", "outside"
 BOARDED, ALIGHTED = "boarded", "alighted"
 CERTAIN_RADIUS = 8.5  # whitened distance beyond which the mass is 0 or 1 (error < 1e-15)
 APPROACH_S = (2.0, 4.0)  # s before a door crossing: where the track was then (its mean)
-DOOR_SIGMAS = 2.0  # a crossing this many position sigmas beside a door line counts as through it
 
 
 @dataclass(frozen=True)
@@ -362,7 +361,6 @@ class Registrar:
     _first: float | None = None
     _approached: dict = field(default_factory=dict)  # side -> the track came from afar
     _path: deque = field(default_factory=deque)  # (stamp, position) of the last APPROACH_S[1] s
-    _sigma: float = 0.0  # m: the position's largest standard deviation at the last update
 
     @property
     def state(self) -> str:
@@ -386,13 +384,11 @@ class Registrar:
         self._evidence = {INSIDE: 0.0, OUTSIDE: 0.0}
         self._path = deque()
 
-    def update(self, stamp: float, probability: float, position: Sequence[float] | None = None,
-               sigma: float = 0.0) -> Transition | None:
+    def update(self, stamp: float, probability: float, position: Sequence[float] | None = None
+               ) -> Transition | None:
         """One filter update's P(inside) and, for the door test, its position mean (without it
-        any crossing of P = 0.5 counts as through a door) and the position's largest standard
-        deviation (m); returns the transition it confirms."""
+        any crossing of P = 0.5 counts as through a door); returns the transition it confirms."""
         cfg = self.config
-        self._sigma = sigma
         self.tracking, self.probability = True, probability
         point = None if position is None else np.asarray(position, dtype=float)[:2]
         if self._last is not None and stamp - self._last[0] > cfg.gap_s:
@@ -462,7 +458,7 @@ class Registrar:
         lines = self.config.door_lines
         for f, hit in reversed(hits):  # the last crossing on the way
             if not lines or min(_distance_to_segment(hit, line) for line in lines) <= (
-                    self.config.door_margin + DOOR_SIGMAS * self._sigma + 1e-9):
+                    self.config.door_margin + 1e-9):
                 self._crossed(INSIDE if inside1 else OUTSIDE, t0 + f * (stamp - t0), hit)
                 return
 
@@ -513,8 +509,7 @@ class Registration:
             registrar.lost()
             return None
         p = inside_probability(*(standing or (mean, cov)), self._polygons)
-        sigma = float(np.sqrt(np.linalg.eigvalsh(cov)[-1]))
-        transition = registrar.update(stamp, p, mean, sigma)
+        transition = registrar.update(stamp, p, mean)
         if transition is not None:
             self.transitions.append(transition)
         return transition
