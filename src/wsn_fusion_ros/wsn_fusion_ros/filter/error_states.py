@@ -47,7 +47,10 @@ class ErrorStates:
             for anchor in anchors:
                 columns[anchor].append(STATE_DIM)
                 kinds[anchor].append(BIAS)
+        self.own: dict[str, int] = {}  # each anchor's own correlated error, in decay/noise
+        self.shared: int | None = None  # the shared one
         if with_correlated:  # the part of the correlated error all anchors share
+            self.shared = len(states)
             correlated.append(STATE_DIM + len(states))
             for anchor in anchors:
                 columns[anchor].append(STATE_DIM + len(states))
@@ -59,6 +62,7 @@ class ErrorStates:
                 kinds[anchor].append(BIAS)
                 states.append(bias_state)
             if with_correlated:
+                self.own[anchor] = len(states)
                 columns[anchor].append(STATE_DIM + len(states))
                 kinds[anchor].append(OWN)
                 correlated.append(STATE_DIM + len(states))
@@ -69,10 +73,6 @@ class ErrorStates:
             states += [(0.0, lever_arm.WALK, lever_sigma**2)] * 2
         self.columns = {anchor: np.array(cols, dtype=np.int64) for anchor, cols in columns.items()}
         self.kinds = {anchor: np.array(k, dtype=np.int64) for anchor, k in kinds.items()}
-        # where in decay/noise each anchor's own correlated error is, and the shared one
-        self.own = {anchor: int(cols[k.index(OWN)]) - STATE_DIM for anchor, cols, k in
-                    ((a, columns[a], kinds[a]) for a in anchors) if OWN in k}
-        self.shared = correlated[0] - STATE_DIM if correlated else None
         self.shared_columns = np.array([*range(STATE_DIM), *correlated], dtype=np.int64)
         table = np.array(states, dtype=float).reshape(-1, 3)
         self.decay, self.noise, self.prior_variance = (np.ascontiguousarray(table[:, k])
