@@ -17,8 +17,8 @@ from wsn_fusion_ros.filter.registration import (ALIGHTED, BOARDED, INSIDE, OUTSI
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG, PARAMS = ROOT / "bags" / "hallway_away", ROOT / "bags" / "hallway_away.yaml"
-CAR = parse_polygon("car", [0.0, 0.0, 2.65, 0.0, 2.65, 30.0, 0.0, 30.0])
-L_SHAPE = parse_polygon("l", [0, 0, 3, 0, 3, 1, 1, 1, 1, 3, 0, 3])
+CAR = parse_polygon([0.0, 0.0, 2.65, 0.0, 2.65, 30.0, 0.0, 30.0])
+L_SHAPE = parse_polygon([0, 0, 3, 0, 3, 1, 1, 1, 1, 3, 0, 3])
 # the hallway walker (y 1.5 -> 18.5) "boards" a vehicle whose floor starts at y = 10
 HALLWAY_ZONES = {"zones": {"vehicle": [-1.0, 10.0, 3.5, 10.0, 3.5, 25.0, -1.0, 25.0],
                            "street": [-1.0, -2.0, 3.5, -2.0, 3.5, 10.0, -1.0, 10.0]},
@@ -30,7 +30,7 @@ def _contains(vertices, points):
     return MplPath(vertices).contains_points(points)
 
 
-@pytest.mark.parametrize("polygon", [CAR, L_SHAPE, parse_polygon("tri", [0, 0, 2, 0.5, 0.5, 2])])
+@pytest.mark.parametrize("polygon", [CAR, L_SHAPE, parse_polygon([0, 0, 2, 0.5, 0.5, 2])])
 def test_polygon_probability_matches_monte_carlo(polygon):
     rng = np.random.default_rng(7)
     samples = 200_000
@@ -50,8 +50,8 @@ def test_probability_far_from_the_walls_is_certain_and_sums_over_polygons():
     assert inside_probability((1.3, 15.0), cov, [CAR]) == pytest.approx(1.0, abs=1e-9)
     assert inside_probability((-3.0, 15.0), cov, [CAR]) == 0.0
     assert inside_probability((0.0, 15.0), np.diag([0.04, 0.04]), [CAR]) == pytest.approx(0.5)
-    halves = [parse_polygon("a", [0, 0, 2.65, 0, 2.65, 15, 0, 15]),
-              parse_polygon("b", [0, 15, 2.65, 15, 2.65, 30, 0, 30])]
+    halves = [parse_polygon([0, 0, 2.65, 0, 2.65, 15, 0, 15]),
+              parse_polygon([0, 15, 2.65, 15, 2.65, 30, 0, 30])]
     for mean in [(0.1, 14.8), (1.0, 15.2), (2.7, 3.0)]:
         assert inside_probability(mean, cov, halves) == pytest.approx(
             inside_probability(mean, cov, [CAR]), abs=1e-12)
@@ -106,7 +106,7 @@ def test_states_unknown_until_started_and_while_predict_only_and_crossing_stamp(
 
 
 # a car 2.65 m x 30 m with one door 1.3 m wide at y = 15 in its x = 0 wall
-DOOR = parse_polygon("door", [-0.5, 14.35, 0.0, 14.35, 0.0, 15.65, -0.5, 15.65])
+DOOR = parse_polygon([-0.5, 14.35, 0.0, 14.35, 0.0, 15.65, -0.5, 15.65])
 
 
 def _door_config(**kw):
@@ -138,7 +138,7 @@ def test_door_lines_follow_from_the_zones():
     wall = build_config(_flat() | flat).registration.door_lines
     assert len(wall) == 5 and any(sorted(line[:, 1]) == pytest.approx([0.0, 30.0])
                                   for line in wall)  # the platform's shared edge and the doors
-    assert shared_edges(CAR, parse_polygon("far", [3, 0, 4, 0, 4, 1])) == []
+    assert shared_edges(CAR, parse_polygon([3, 0, 4, 0, 4, 1])) == []
 
 
 def test_a_track_that_leaves_through_a_wall_stays_registered_and_alights_through_the_door():

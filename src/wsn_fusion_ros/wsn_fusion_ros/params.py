@@ -17,6 +17,7 @@ import numpy as np
 import yaml
 
 from .filter.camera import DISTORTION_LENGTHS
+from .filter.registration import RegistrationConfig, parse_polygon, polygons_overlap, shared_edges
 
 NODE_NAME = "fusion_node"
 NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # tags/<tag_id>/ranges, <camera>/detections
@@ -447,11 +448,10 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
         raise ParamError(f"tag_ids: each tag once, got {tag_ids}")
     plain = {k: _tuple(v) for k, v in values.items() if "." not in k}
     cameras = (_camera_specs(flat, values) if camera else ())
-    from .filter.registration import registration_config  # it builds on this module
     range_errors = RangeErrorConfig(**{f.split(".", 1)[1]: values[f] for f in values
                                        if f.startswith("range_errors.")})
     return FusionConfig(anchors=anchors, camera=camera, cameras=cameras, range_errors=range_errors,
-                        registration=registration_config(flat, values), **plain)
+                        registration=_registration(flat, values), **plain)
 
 
 def _camera_specs(flat: Mapping[str, Any], values: Mapping[str, Any]) -> tuple[CameraSpec, ...]:
@@ -485,6 +485,71 @@ def _camera_specs(flat: Mapping[str, Any], values: Mapping[str, Any]) -> tuple[C
     if len(set(frame_ids)) != len(frame_ids):
         raise ParamError("cameras: every camera needs its own frame_id")
     return tuple(specs)
+
+
+def _registration(flat: Mapping[str, Any], values: Mapping[str, Any]
+                        ) -> RegistrationConfig | None:
+    """RegistrationConfig from flat params (zones) and the checked `registration.*` values;
+    None when no zone is given. Raises ParamError naming the bad parameter in one line."""
+    zones = {name[len(ZONE_PREFIX):]: _polygon(name, value)
+             for name, value in flat.items() if name.startswith(ZONE_PREFIX)}
+    if not zones:
+        return None
+    for name in zones:
+        if not name or "." in name:
+            raise ParamError(f"{ZONE_PREFIX}{name}: a zone is registration.zones.<name>: "
+                             "[x1, y1, x2, y2, ...]")
+    interior = tuple(values["registration.interior"])
+    if not interior:
+        raise ParamError("registration.interior: must name at least one zone")
+    for name in interior:
+        if name not in zones:
+            raise ParamError(f"registration.interior: '{name}' is not a zone (zones: "
+                             f"{', '.join(sorted(zones))})")
+    for i, a in enumerate(interior):
+        for b in interior[i + 1:]:
+            if a == b or polygons_overlap(zones[a], zones[b]):
+                raise ParamError(f"registration.interior: zones {a} and {b} overlap")
+    enter, leave = values["registration.enter_probability"], values["registration.leave_probability"]
+    if not leave < enter:
+        raise ParamError(f"registration.leave_probability: must be below enter_probability "
+                         f"(got {leave} >= {enter})")
+    return RegistrationConfig(zones, interior, enter, leave, values["registration.min_dwell_s"],
+                              values["registration.evidence"], values["registration.first_evidence"],
+                              values["registration.max_log_odds"],
+                              values["registration.gap_s"], values["registration.door_margin"],
+                              _door_lines(zones, interior, values["registration.doors"]),
+                              values["registration.approach_m"],
+                              values["registration.standing_walk"],
+                              values["registration.standing_alarm"],
+                              values["registration.standing_min_s"])
+
+
+def _door_lines(zones: dict[str, np.ndarray], interior: tuple[str, ...], doors: Sequence[Any]
+                ) -> tuple[np.ndarray, ...]:
+    """The segments of interior edges that door zones share (collinear overlap)."""
+    named = list(doors) != ["*"]
+    for name in doors if named else ():
+        if not isinstance(name, str) or name not in zones:
+            raise ParamError(f"registration.doors: '{name}' is not a zone (zones: "
+                             f"{', '.join(sorted(zones))})")
+        if name in interior:
+            raise ParamError(f"registration.doors: '{name}' is an interior zone")
+    lines = []
+    for name in (doors if named else [z for z in zones if z not in interior]):
+        found = [line for inner in interior for line in shared_edges(zones[inner], zones[name])]
+        if named and not found:
+            raise ParamError(f"registration.doors: zone {name} shares no edge with the interior "
+                             f"({', '.join(interior)})")
+        lines += found
+    return tuple(lines)
+
+
+def _polygon(name: str, value: Any) -> np.ndarray:
+    try:
+        return parse_polygon(value)
+    except ValueError as error:
+        raise ParamError(f"{name}: {error}") from None
 
 
 def node_settings(flat: Mapping[str, Any]) -> dict[str, Any]:

@@ -35,12 +35,11 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Mapping, NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 from scipy.special import owens_t
 
-from ..params import ZONE_PREFIX, ParamError
 
 UNKNOWN, INSIDE, OUTSIDE = "unknown", "inside", "outside"
 BOARDED, ALIGHTED = "boarded", "alighted"
@@ -75,64 +74,6 @@ class RegistrationConfig:
         return [self.zones[name] for name in self.interior]
 
 
-def registration_config(flat: Mapping[str, Any], values: Mapping[str, Any]
-                        ) -> RegistrationConfig | None:
-    """RegistrationConfig from flat params (zones) and the checked `registration.*` values;
-    None when no zone is given. Raises ParamError naming the bad parameter in one line."""
-    zones = {name[len(ZONE_PREFIX):]: parse_polygon(name, value)
-             for name, value in flat.items() if name.startswith(ZONE_PREFIX)}
-    if not zones:
-        return None
-    for name in zones:
-        if not name or "." in name:
-            raise ParamError(f"{ZONE_PREFIX}{name}: a zone is registration.zones.<name>: "
-                             "[x1, y1, x2, y2, ...]")
-    interior = tuple(values["registration.interior"])
-    if not interior:
-        raise ParamError("registration.interior: must name at least one zone")
-    for name in interior:
-        if name not in zones:
-            raise ParamError(f"registration.interior: '{name}' is not a zone (zones: "
-                             f"{', '.join(sorted(zones))})")
-    for i, a in enumerate(interior):
-        for b in interior[i + 1:]:
-            if a == b or polygons_overlap(zones[a], zones[b]):
-                raise ParamError(f"registration.interior: zones {a} and {b} overlap")
-    enter, leave = values["registration.enter_probability"], values["registration.leave_probability"]
-    if not leave < enter:
-        raise ParamError(f"registration.leave_probability: must be below enter_probability "
-                         f"(got {leave} >= {enter})")
-    return RegistrationConfig(zones, interior, enter, leave, values["registration.min_dwell_s"],
-                              values["registration.evidence"], values["registration.first_evidence"],
-                              values["registration.max_log_odds"],
-                              values["registration.gap_s"], values["registration.door_margin"],
-                              _door_lines(zones, interior, values["registration.doors"]),
-                              values["registration.approach_m"],
-                              values["registration.standing_walk"],
-                              values["registration.standing_alarm"],
-                              values["registration.standing_min_s"])
-
-
-def _door_lines(zones: dict[str, np.ndarray], interior: tuple[str, ...], doors: Sequence[Any]
-                ) -> tuple[np.ndarray, ...]:
-    """The segments of interior edges that door zones share (collinear overlap)."""
-    named = list(doors) != ["*"]
-    for name in doors if named else ():
-        if not isinstance(name, str) or name not in zones:
-            raise ParamError(f"registration.doors: '{name}' is not a zone (zones: "
-                             f"{', '.join(sorted(zones))})")
-        if name in interior:
-            raise ParamError(f"registration.doors: '{name}' is an interior zone")
-    lines = []
-    for name in (doors if named else [z for z in zones if z not in interior]):
-        found = [line for inner in interior for line in shared_edges(zones[inner], zones[name])]
-        if named and not found:
-            raise ParamError(f"registration.doors: zone {name} shares no edge with the interior "
-                             f"({', '.join(interior)})")
-        lines += found
-    return tuple(lines)
-
-
 def shared_edges(a: np.ndarray, b: np.ndarray, tolerance: float = 1e-6) -> list[np.ndarray]:
     """The segments (2, 2) where an edge of polygon a and an edge of polygon b overlap."""
     result = []
@@ -152,18 +93,19 @@ def shared_edges(a: np.ndarray, b: np.ndarray, tolerance: float = 1e-6) -> list[
     return result
 
 
-def parse_polygon(name: str, value: Any) -> np.ndarray:
-    """A simple polygon [x1, y1, x2, y2, ...] as (n, 2) counter-clockwise vertices."""
+def parse_polygon(value: Any) -> np.ndarray:
+    """A simple polygon [x1, y1, x2, y2, ...] as (n, 2) counter-clockwise vertices; ValueError
+    saying what is wrong otherwise."""
     if not isinstance(value, (list, tuple)) or len(value) < 6 or len(value) % 2:
-        raise ParamError(f"{name}: must be a list [x1, y1, x2, y2, ...] of at least 3 vertices "
+        raise ValueError(f"must be a list [x1, y1, x2, y2, ...] of at least 3 vertices "
                          f"(got {value!r})")
     if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
            for v in value):
-        raise ParamError(f"{name}: every coordinate must be a finite number (got {value!r})")
+        raise ValueError(f"every coordinate must be a finite number (got {value!r})")
     vertices = np.asarray(value, dtype=float).reshape(-1, 2)
     problem = _not_simple(vertices)
     if problem:
-        raise ParamError(f"{name}: not a simple polygon: {problem}")
+        raise ValueError(f"not a simple polygon: {problem}")
     return vertices if _signed_area(vertices) > 0 else vertices[::-1].copy()
 
 
