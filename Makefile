@@ -1,4 +1,4 @@
-# wsn-fusion: `make demo` (set-up + main demo), `make test` (the suite), `make bench`.
+# wsn-fusion: `make demo` (set-up + main demo), `make test` (the suite), `make bench`, `make docs`.
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -10,7 +10,7 @@ PACKAGE_FILES := requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py $(p)/set
 KERNEL_SOURCES := $(shell find src/wsn_fusion_ros/wsn_fusion_ros -name "*.py")
 KERNEL_STAMP := $(VENV)/.kernels-stamp
 
-.PHONY: setup demo test bench bags clean
+.PHONY: setup demo test bench docs bags clean
 
 setup: $(STAMP) $(KERNEL_STAMP)
 
@@ -36,6 +36,10 @@ test: setup
 
 bench: setup
 	$(PY) bench/run.py --output BENCHMARKS.md
+
+# docs/parameters.md from the nodes' parameter schemas (test/test_docs.py fails when it is stale)
+docs: setup
+	$(PY) tools/parameters_reference.py --output docs/parameters.md
 
 clean:
 	rm -rf $(VENV) out build install log

@@ -112,7 +112,7 @@ def test_refinement_matches_the_opencv_sample_shrink():
 def test_config_yaml_carries_the_built_in_defaults():
     section = yaml.safe_load((CONFIG / "people_detector.yaml").read_text())["people_detector"]["ros__parameters"]
     assert {k: section[k] for k in asdict(HogParams())} == asdict(HogParams())
-    assert {k: section[k] for k in DETECTOR_PARAMS} == {k: default for k, (default, _) in DETECTOR_PARAMS.items()}
+    assert {k: section[k] for k in DETECTOR_PARAMS} == {k: p.default for k, p in DETECTOR_PARAMS.items()}
     assert section["backend"] == "ssd"
 
 

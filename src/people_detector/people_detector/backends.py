@@ -9,21 +9,24 @@ from __future__ import annotations
 from dataclasses import asdict
 from typing import Any, Mapping
 
-from .detector import PARAM_DOCS as HOG_PARAM_DOCS
+from .detector import HOG_RULES, PARAM_DOCS as HOG_PARAM_DOCS
 from .detector import Detector, HogDetector, HogParams
-from .params import require
-from .ssd import SSD_PARAM_DOCS, SSD_PARAM_NAMES, SSD_PREFIX, SsdDetector, SsdParams
+from .params import Param, require
+from .ssd import SSD_PARAM_DOCS, SSD_PARAM_NAMES, SSD_PREFIX, SSD_RULES, SsdDetector, SsdParams
 
 BACKENDS = ("ssd", "hog")
 DEFAULT_BACKEND = "ssd"
 _SSD_DEFAULTS = asdict(SsdParams())
 _HOG_DEFAULTS = asdict(HogParams())
-DETECTOR_PARAMS: dict[str, tuple[Any, str]] = {
-    "backend": (DEFAULT_BACKEND, "people detector: 'ssd' (SSDLite MobileNetV2 pedestrian model, cv2.dnn) or "
-                                 "'hog' (OpenCV's HOG people detector, tuned); the other backend's "
-                                 "parameters are checked but unused"),
-    **{SSD_PREFIX + k: (_SSD_DEFAULTS[k], f"[ssd] {SSD_PARAM_DOCS[k]}") for k in SSD_PARAM_NAMES},
-    **{k: (_HOG_DEFAULTS[k], f"[hog] {HOG_PARAM_DOCS[k]}") for k in _HOG_DEFAULTS},
+DETECTOR_PARAMS: dict[str, Param] = {
+    "backend": Param(DEFAULT_BACKEND, "people detector: 'ssd' (SSDLite MobileNetV2 pedestrian model, "
+                                      "cv2.dnn) or 'hog' (OpenCV's HOG people detector, tuned); the "
+                                      "other backend's parameters are checked but unused",
+                     " or ".join(BACKENDS)),
+    **{SSD_PREFIX + k: Param(_SSD_DEFAULTS[k], f"[ssd] {SSD_PARAM_DOCS[k]}", SSD_RULES.get(k, ("",))[0])
+       for k in SSD_PARAM_NAMES},
+    **{k: Param(_HOG_DEFAULTS[k], f"[hog] {HOG_PARAM_DOCS[k]}", HOG_RULES.get(k, ("",))[0])
+       for k in _HOG_DEFAULTS},
 }
 
 

@@ -5,7 +5,7 @@ import argparse
 import sys
 from typing import Any, Callable, NoReturn, Optional, Sequence
 
-from .params import ParameterError
+from .params import Param, ParameterError
 from .ssd import ModelError
 
 EXIT_USAGE = 2
@@ -24,7 +24,7 @@ def fail(program: str, message: str) -> NoReturn:
     raise SystemExit(EXIT_USAGE)
 
 
-def run_node(program: str, description: str, make_node: Callable[[], Any], parameters: dict[str, tuple[Any, str]],
+def run_node(program: str, description: str, make_node: Callable[[], Any], parameters: dict[str, Param],
              argv: Optional[Sequence[str]] = None) -> int:
     """Start a ROS node: parse `--help`, init rclpy with `--ros-args`, spin until done or Ctrl-C."""
     import rclpy
@@ -33,7 +33,7 @@ def run_node(program: str, description: str, make_node: Callable[[], Any], param
     from rclpy.utilities import remove_ros_args
 
     argv = list(sys.argv if argv is None else argv)
-    table = "\n".join(f"  {name} (default {default!r}): {doc}" for name, (default, doc) in parameters.items())
+    table = "\n".join(f"  {name} (default {p.default!r}): {p.description}" for name, p in parameters.items())
     parser = OneLineParser(prog=program, description=description, formatter_class=argparse.RawDescriptionHelpFormatter,
                            epilog=f"ROS arguments: --ros-args [-p NAME:=VALUE] [--params-file FILE]\n\n"
                                   f"parameters:\n{table}")
@@ -63,9 +63,9 @@ def run_node(program: str, description: str, make_node: Callable[[], Any], param
     return 0
 
 
-def declare_parameters(node: Any, specs: dict[str, tuple[Any, str]]) -> dict[str, Any]:
-    """Declare each `name: (default, description)` on `node`; the values as set at start-up."""
+def declare_parameters(node: Any, specs: dict[str, Param]) -> dict[str, Any]:
+    """Declare each `name: Param` on `node`; the values as set at start-up."""
     from rcl_interfaces.msg import ParameterDescriptor
 
     return {name: node.declare_parameter(name, default, ParameterDescriptor(description=doc)).value
-            for name, (default, doc) in specs.items()}
+            for name, (default, doc, _) in specs.items()}

@@ -9,7 +9,7 @@ background around the person; ground-truth boxes are tight).
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Optional, Protocol, Sequence
+from typing import Any, Callable, Optional, Protocol, Sequence
 
 import cv2
 import numpy as np
@@ -30,6 +30,19 @@ class Detector(Protocol):
         """Boxes (pixels of `frame`) of the people in `frame`, searched inside `roi` if given."""
 
 
+HOG_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {  # name: (valid values, test of HogParams)
+    "min_person_height_px": ("> 0", lambda p: p.min_person_height_px > 0),
+    "win_stride_px": ("> 0", lambda p: p.win_stride_px > 0),
+    "padding_px": (">= 0", lambda p: p.padding_px >= 0),
+    "scale_step": ("> 1", lambda p: p.scale_step > 1.0),
+    "nms_iou_threshold": ("in (0, 1]", lambda p: 0.0 < p.nms_iou_threshold <= 1.0),
+    "box_shrink_x": ("in [0, 0.5)", lambda p: 0.0 <= p.box_shrink_x < 0.5),
+    "box_shrink_top": ("in [0, 1)", lambda p: 0.0 <= p.box_shrink_top < 1.0),
+    "box_height_fraction": ("in (0, 1 - box_shrink_top]",
+                            lambda p: 0.0 < p.box_height_fraction <= 1.0 - p.box_shrink_top),
+}
+
+
 @dataclass(frozen=True)
 class HogParams:
     """Settings of the HOG people detector (field names are the ROS parameter names)."""
@@ -45,18 +58,8 @@ class HogParams:
     box_height_fraction: float = 0.75
 
     def __post_init__(self) -> None:
-        for name, (ok, rule) in {
-            "min_person_height_px": (self.min_person_height_px > 0, "> 0"),
-            "win_stride_px": (self.win_stride_px > 0, "> 0"),
-            "padding_px": (self.padding_px >= 0, ">= 0"),
-            "scale_step": (self.scale_step > 1.0, "> 1"),
-            "nms_iou_threshold": (0.0 < self.nms_iou_threshold <= 1.0, "in (0, 1]"),
-            "box_shrink_x": (0.0 <= self.box_shrink_x < 0.5, "in [0, 0.5)"),
-            "box_shrink_top": (0.0 <= self.box_shrink_top < 1.0, "in [0, 1)"),
-            "box_height_fraction": (0.0 < self.box_height_fraction <= 1.0 - self.box_shrink_top,
-                                    "in (0, 1 - box_shrink_top]"),
-        }.items():
-            require(name, ok, rule, getattr(self, name))
+        for name, (rule, ok) in HOG_RULES.items():
+            require(name, ok(self), rule, getattr(self, name))
 
     @property
     def resize_factor(self) -> float:

@@ -23,18 +23,20 @@ from . import detections, imaging
 from .backends import DETECTOR_PARAMS, make_detector
 from .cli import declare_parameters, run_node
 from .detector import Detector, parse_roi
-from .params import require
+from .params import Param, require
 from .pipeline import LatestSlot, RateMeter
 
 DETECTIONS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-NODE_PARAMS: dict[str, tuple[Any, str]] = {
-    "image_transport": ("raw", "'raw' subscribes camera/image_raw (Image), 'compressed' "
-                               "camera/image_raw/compressed (CompressedImage, jpeg or png)"),
-    "publish_debug_image": (False, "also publish camera/debug_image with the boxes drawn"),
-    "roi_px": ([0, 0, 0, 0], "search region [x, y, width, height] in px; all zeros = whole frame"),
-    "opencv_threads": (-1, "OpenCV worker threads (cv2.setNumThreads): -1 = OpenCV default (all cores), "
-                           "0 = none, n = n threads"),
-    "diagnostics_period_s": (1.0, "period of the diagnostics message, s"),
+NODE_PARAMS: dict[str, Param] = {
+    "image_transport": Param("raw", "'raw' subscribes camera/image_raw (Image), 'compressed' "
+                                    "camera/image_raw/compressed (CompressedImage, jpeg or png)",
+                             "'raw' or 'compressed'"),
+    "publish_debug_image": Param(False, "also publish camera/debug_image with the boxes drawn"),
+    "roi_px": Param([0, 0, 0, 0], "search region [x, y, width, height] in px; all zeros = whole frame",
+                    "[x, y, width, height] with x, y >= 0 and width, height > 0, or all zeros"),
+    "opencv_threads": Param(-1, "OpenCV worker threads (cv2.setNumThreads): -1 = OpenCV default "
+                                "(all cores), 0 = none, n = n threads", ">= -1"),
+    "diagnostics_period_s": Param(1.0, "period of the diagnostics message, s", "> 0"),
 }
 ALL_PARAMS = {**NODE_PARAMS, **DETECTOR_PARAMS}
 

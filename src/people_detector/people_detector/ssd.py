@@ -15,7 +15,7 @@ import os
 import tempfile
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Optional
+from typing import Any, Callable, Optional
 
 import cv2
 import numpy as np
@@ -41,6 +41,14 @@ def _is_int(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
+SSD_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {  # name: (valid values, test)
+    "input_width_px": ("an integer in [32, 4096]", lambda v: _is_int(v) and 32 <= v <= 4096),
+    "input_height_px": ("an integer in [32, 4096]", lambda v: _is_int(v) and 32 <= v <= 4096),
+    "score_threshold": ("in (0, 1)", lambda v: 0.0 < v < 1.0),
+    "nms_iou_threshold": ("in (0, 1]", lambda v: 0.0 < v <= 1.0),
+}
+
+
 @dataclass(frozen=True)
 class SsdParams:
     """Settings of the SSD detector (ROS parameter names are these with the prefix `ssd_`)."""
@@ -52,15 +60,8 @@ class SsdParams:
     nms_iou_threshold: float = 0.6
 
     def __post_init__(self) -> None:
-        for name, (ok, rule) in {
-            "input_width_px": (_is_int(self.input_width_px) and 32 <= self.input_width_px <= 4096,
-                               "an integer in [32, 4096]"),
-            "input_height_px": (_is_int(self.input_height_px) and 32 <= self.input_height_px <= 4096,
-                                "an integer in [32, 4096]"),
-            "score_threshold": (0.0 < self.score_threshold < 1.0, "in (0, 1)"),
-            "nms_iou_threshold": (0.0 < self.nms_iou_threshold <= 1.0, "in (0, 1]"),
-        }.items():
-            require(SSD_PREFIX + name, ok, rule, getattr(self, name))
+        for name, (rule, ok) in SSD_RULES.items():
+            require(SSD_PREFIX + name, ok(getattr(self, name)), rule, getattr(self, name))
 
     def graph_settings(self) -> GraphSettings:
         """What the text graph bakes in."""

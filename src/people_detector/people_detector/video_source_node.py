@@ -13,20 +13,24 @@ from std_msgs.msg import Header
 from . import imaging
 from .calibration import CalibrationError, Calibration, load_calibration, uncalibrated
 from .cli import declare_parameters, run_node
-from .params import ParameterError, require
+from .params import Param, ParameterError, require
 from .video import VideoError, VideoReader
 
-PARAMS: dict[str, tuple[Any, str]] = {
-    "source": ("", "video file path, camera device path (/dev/video0) or device index (0)"),
-    "rate_hz": (0.0, "publishing rate, frames/s; 0 = the source's own frame rate"),
-    "loop": (False, "start the video file again at its end (otherwise the node exits)"),
-    "image_transport": ("raw", "'raw' publishes camera/image_raw (Image), 'compressed' "
-                               "camera/image_raw/compressed (CompressedImage)"),
-    "encoding": ("bgr8", f"Image encoding: {', '.join(imaging.ENCODINGS)}"),
-    "compressed_format": ("jpeg", "CompressedImage format: jpeg or png"),
-    "jpeg_quality": (90, "JPEG quality, 1..100"),
-    "camera_info_file": ("", "ROS camera calibration YAML; empty = uncalibrated (size only, K = 0)"),
-    "frame_id": ("camera_optical_frame", "frame_id of the images and CameraInfo (camera optical frame)"),
+PARAMS: dict[str, Param] = {
+    "source": Param("", "video file path, camera device path (/dev/video0) or device index (0)",
+                    "not empty"),
+    "rate_hz": Param(0.0, "publishing rate, frames/s; 0 = the source's own frame rate", ">= 0"),
+    "loop": Param(False, "start the video file again at its end (otherwise the node exits)"),
+    "image_transport": Param("raw", "'raw' publishes camera/image_raw (Image), 'compressed' "
+                                    "camera/image_raw/compressed (CompressedImage)",
+                             "'raw' or 'compressed'"),
+    "encoding": Param("bgr8", "Image encoding", f"one of {', '.join(imaging.ENCODINGS)}"),
+    "compressed_format": Param("jpeg", "CompressedImage format", "jpeg or png"),
+    "jpeg_quality": Param(90, "JPEG quality", "in 1..100"),
+    "camera_info_file": Param("", "ROS camera calibration YAML; empty = uncalibrated (size only, "
+                                  "K = 0)"),
+    "frame_id": Param("camera_optical_frame", "frame_id of the images and CameraInfo (camera "
+                                              "optical frame)"),
 }
 
 

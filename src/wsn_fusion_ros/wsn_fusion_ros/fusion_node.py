@@ -36,8 +36,8 @@ from .filter.camera import camera_info_problem
 from .filter.live import LiveFusion, Output
 from .overlay import draw_tag
 from .filter.registration import OUTSIDE, UNKNOWN, Transition
-from .params import (MAIN_CAMERA, NODE_SCHEMA, SCHEMA, ParamError, ParamSpec, build_config,
-                     node_settings)
+from .params import (MAIN_CAMERA, NODE_SCHEMA, PATTERN_SCHEMA, SCHEMA, ParamError, ParamSpec,
+                     build_config, node_settings)
 from .filter.tracker import compile_kernels
 
 NAME = "fusion_node"
@@ -373,12 +373,9 @@ def _publish_if_heard(publisher, make_message) -> None:
 def usage() -> str:
     """--help text: the parameters with their defaults and descriptions."""
     lines = [f"usage: {NAME} [--help] [--ros-args --params-file FILE | -p NAME:=VALUE ...]", "",
-             __doc__.strip(), "", "parameters (ROS params YAML, section fusion_node or /**):",
-             "  anchors.<frame_id>: [x, y, z]  anchor positions, m (at least 3)",
-             "  cameras.<name>.{frame_id, position, orientation, intrinsics, distortion}: further "
-             "cameras (topics <name>/detections, <name>/camera_info)",
-             "  registration.zones.<name>: [x1, y1, x2, y2, ...]  zone polygons in the world "
-             "frame, m (registration.interior names the vehicle's)"]
+             __doc__.strip(), "", "parameters (ROS params YAML, section fusion_node or /**; "
+             "reference: docs/parameters.md):"]
+    lines += [f"  {s.name}: {s.description}" for s in PATTERN_SCHEMA]
     lines += [f"  {s.name} (default {s.default!r}): {s.description}" for s in SCHEMA + NODE_SCHEMA]
     return "\n".join(lines)
 

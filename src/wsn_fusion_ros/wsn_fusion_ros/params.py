@@ -37,83 +37,80 @@ class ParamError(ValueError):
 
 
 @dataclass(frozen=True)
+class Valid:
+    """A parameter check: `text` says which values are valid (docs/parameters.md prints it, the
+    error message says "must be <text>"), `test` decides."""
+
+    text: str
+    test: Callable[[Any], bool]
+
+    def __call__(self, value: Any) -> str | None:
+        return None if self.test(value) else f"must be {self.text}"
+
+
+@dataclass(frozen=True)
 class ParamSpec:
-    """One declared parameter: its type, default, unit-bearing description and optional check."""
+    """One declared parameter: its type, default, description, optional check and unit."""
 
     name: str
     kind: type
     default: Any
     description: str
-    check: Callable[[Any], str | None] | None = None
+    check: Valid | None = None
     length: int | None = None
+    unit: str = ""
 
 
-def _positive(value: float) -> str | None:
-    return None if value > 0 else "must be > 0"
+_positive = Valid("> 0", lambda value: value > 0)
+_non_negative = Valid(">= 0", lambda value: value >= 0)
+_focal_lengths = Valid("[fx, fy, cx, cy] with fx, fy > 0", lambda value: value[0] > 0 < value[1])
+_distortion = Valid(f"{', '.join(map(str, DISTORTION_LENGTHS[:-1]))} or {DISTORTION_LENGTHS[-1]} "
+                    "coefficients", lambda value: len(value) in DISTORTION_LENGTHS)
+_range_limits = Valid("[0, 0] or [min, max] with 0 <= min < max",
+                      lambda value: value[0] == value[1] == 0.0 or 0.0 <= value[0] < value[1])
+_unit_quaternion = Valid("a unit quaternion (x, y, z, w)",
+                         lambda value: abs(np.linalg.norm(value) - 1.0) < 1e-3)
 
 
-def _non_negative(value: float) -> str | None:
-    return None if value >= 0 else "must be >= 0"
-
-
-def _one_of(options: tuple[str, ...]) -> Callable[[Any], str | None]:
-    return lambda value: None if value in options else f"must be one of {', '.join(options)}"
-
-
-def _focal_lengths(value: list[float]) -> str | None:
-    return None if value[0] > 0 and value[1] > 0 else "fx and fy must be > 0"
-
-
-def _distortion(value: list[float]) -> str | None:
-    return (None if len(value) in DISTORTION_LENGTHS else
-            f"must have {', '.join(map(str, DISTORTION_LENGTHS[:-1]))} or "
-            f"{DISTORTION_LENGTHS[-1]} coefficients")
-
-
-def _range_limits(value: list[float]) -> str | None:
-    low, high = value
-    if low == high == 0.0:
-        return None
-    return None if 0.0 <= low < high else "must be [0, 0] or [min, max] with 0 <= min < max"
-
-
-def _unit_quaternion(value: list[float]) -> str | None:
-    return None if abs(np.linalg.norm(value) - 1.0) < 1e-3 else "must be a unit quaternion (x, y, z, w)"
+def _one_of(options: tuple[str, ...]) -> Valid:
+    return Valid(f"one of {', '.join(options)}", lambda value: value in options)
 
 
 SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("tag_ids", list, ["tag_1"], "tags to track; ranges come on tags/<tag_id>/ranges"),
     ParamSpec("world_frame", str, "map", "frame id of the anchor (WSN) coordinates and outputs"),
-    ParamSpec("tag_height", float, 1.0, "height z of the tag above the floor, metres"),
+    ParamSpec("tag_height", float, 1.0, "height z of the tag above the floor, metres", unit="m"),
     ParamSpec("mode", str, "sequential", "paper: window of n latest ranges per cycle (Eq. 11, 22); "
               "sequential: each range once at its stamp", _one_of(MODES)),
-    ParamSpec("window_size", int, 6, "paper mode: number n of latest ranges per cycle", _positive),
+    ParamSpec("window_size", int, 6, "paper mode: number n of latest ranges per cycle", _positive,
+              unit="ranges"),
     ParamSpec("process_noise_q", float, 0.5, "white-acceleration intensity q of Eq. 10, m^2/s^3",
-              _positive),
+              _positive, unit="m²/s³"),
     ParamSpec("range_sigma", float, 0.3, "range standard deviation when a Range has no variance, m",
-              _positive),
+              _positive, unit="m"),
     ParamSpec("range_limits", list, [0.0, 0.0], "shortest and longest valid range (m), as the "
               "radio's datasheet gives them; a range outside is rejected (out_of_limits). [0, 0]: "
               "each Range's own min_range / max_range (a Range with max_range <= min_range gives "
-              "none)", _range_limits, length=2),
+              "none)", _range_limits, length=2, unit="m"),
     ParamSpec("max_range_margin", float, 0.0, "opt-in plausibility rule that assumes the tag "
               "stays near the anchors: a range longer than their extent (the diagonal of their "
               "bounding box) plus this margin (m) is rejected (implausible); 0: off",
-              _non_negative),
+              _non_negative, unit="m"),
     ParamSpec("max_future_s", float, 1.0, "a stamp more than this (s) ahead of what its source's "
-              "clock offset predicts is rejected (stamp_future)", _positive),
+              "clock offset predicts is rejected (stamp_future)", _positive, unit="s"),
     ParamSpec("max_age_s", float, 3.0, "a stamp more than this (s) behind what its source's clock "
               "offset predicts is rejected (stamp_stale); a source whose offset moves by more "
-              "has jumped and the filters start again", _positive),
+              "has jumped and the filters start again", _positive, unit="s"),
     ParamSpec("start", str, "multilateration", "start-up: multilateration over the first ranges, or "
               "fixed at initial_position", _one_of(STARTS)),
     ParamSpec("start_ranges", int, 10, "start=multilateration: ranges (from >= 3 anchors) used for "
-              "the least-squares start", _positive),
+              "the least-squares start", _positive, unit="ranges"),
     ParamSpec("initial_position", list, [0.0, 0.0], "start position (x, y) for start=fixed, metres",
-              length=2),
-    ParamSpec("initial_sigma_position", float, 1.0, "start standard deviation of position, m", _positive),
+              length=2, unit="m"),
+    ParamSpec("initial_sigma_position", float, 1.0, "start standard deviation of position, m", _positive,
+              unit="m"),
     ParamSpec("initial_sigma_velocity", float, 1.0, "start standard deviation of velocity, m/s",
-              _positive),
+              _positive, unit="m/s"),
     ParamSpec("gate_range_chi2", float, 10.83, "chi-square gate of a range (1 dof; 0 disables; "
               "sequential mode)", _non_negative),
     ParamSpec("gate_camera_chi2", float, 10.83, "chi-square gate of a camera measurement (for 1 "
@@ -131,55 +128,55 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "(gate_camera_radio_chi2), and ranges are gated by the twin (0 disables these "
               "guards)", _non_negative),
     ParamSpec("integrity_holdoff", float, 2.0, "seconds the camera is ignored after the fused "
-              "filter was reset to its radio-only twin", _non_negative),
+              "filter was reset to its radio-only twin", _non_negative, unit="s"),
     ParamSpec("integrity_radio_silence", float, 0.0, "seconds (stamp time) after a tag's last "
               "range from which its camera boxes are refused: with the radio-only twin silent "
-              "nothing vouches for a box (0: never refused)", _non_negative),
+              "nothing vouches for a box (0: never refused)", _non_negative, unit="s"),
     ParamSpec("reset_after_rejections", int, 30, "consecutive gated ranges that re-start the filter "
-              "by multilateration (0 never)", _non_negative),
+              "by multilateration (0 never)", _non_negative, unit="ranges"),
     # range errors (module filter.range_errors; sequential mode): learned online per anchor
     ParamSpec("range_errors.bias", str, "common", "range bias states: one common to all anchors "
               "(the tag's delay), one per_anchor, or none", _one_of(RANGE_BIASES)),
     ParamSpec("range_errors.bias_sigma", float, 0.05, "prior standard deviation of a range bias "
-              "state, m (0: no bias states)", _non_negative),
+              "state, m (0: no bias states)", _non_negative, unit="m"),
     ParamSpec("range_errors.bias_walk", float, 0.0, "random-walk drift of a range bias, "
-              "m/sqrt(s) (0: a constant bias)", _non_negative),
+              "m/sqrt(s) (0: a constant bias)", _non_negative, unit="m/√s"),
     ParamSpec("range_errors.correlated_sigma", float, 0.18, "stationary standard deviation of "
               "each anchor's correlated range error (multipath as the tag moves), m (0: none)",
-              _non_negative),
+              _non_negative, unit="m"),
     ParamSpec("range_errors.correlated_time", float, 1.0, "time constant of the correlated range "
-              "error, s", _positive),
+              "error, s", _positive, unit="s"),
     ParamSpec("range_errors.excess_huber_k", float, 1.0, "a range longer than predicted by e "
               "> k innovation sigmas (multipath only lengthens ranges) gets the Huber weight "
-              "k/e (0: off)", _non_negative),
+              "k/e (0: off)", _non_negative, unit="σ"),
     ParamSpec("range_errors.noise_window", int, 300, "white range noise learned per anchor from "
               "the innovations, averaged over about this many ranges (0: use each Range's "
-              "variance or range_sigma as given)", _non_negative),
+              "variance or range_sigma as given)", _non_negative, unit="ranges"),
     ParamSpec("range_errors.min_sigma", float, 0.1, "floor of the learned white range noise, m",
-              _positive),
+              _positive, unit="m"),
     ParamSpec("range_errors.whiteness_memory", float, 5.0, "s: time constant of the average of "
               "successive innovations' normalised product per anchor; while it is positive "
               "(errors last longer than the model allows: an excess path, a body in the way) the "
               "correlated errors' variance grows by exp(whiteness_gain x average), at most 10x "
-              "(0: off)", _non_negative),
+              "(0: off)", _non_negative, unit="s"),
     ParamSpec("range_errors.whiteness_gain", float, 15.0, "see whiteness_memory: how strongly "
               "innovations that are not white raise the correlated errors' variance",
               _non_negative),
     ParamSpec("camera.enabled", bool, True, "fuse camera detections (false: ranges only)"),
     ParamSpec("camera.frame_id", str, "camera_optical", "camera optical frame id of detections"),
     ParamSpec("camera.position", list, [0.0, 0.0, 1.0], "optical frame origin in the world, m",
-              length=3),
+              length=3, unit="m"),
     ParamSpec("camera.orientation", list, [0.5, -0.5, 0.5, -0.5], "optical frame orientation in the "
               "world, quaternion (x, y, z, w)", _unit_quaternion, length=4),
     ParamSpec("camera.intrinsics", list, [500.0, 500.0, 320.0, 240.0], "fallback fx, fy, cx, cy "
-              "(pixels) until a CameraInfo arrives", _focal_lengths, length=4),
+              "(pixels) until a CameraInfo arrives", _focal_lengths, length=4, unit="px"),
     ParamSpec("camera.distortion", list, [0.0, 0.0, 0.0, 0.0, 0.0], "fallback distortion D "
               "(plumb_bob k1, k2, p1, p2, k3; or rational_polynomial's 8, 12 or 14)",
               _distortion),
     ParamSpec("camera.min_score", float, 0.3, "detections with a lower detector score are ignored",
               _non_negative),
     ParamSpec("camera.person_height", float, 1.75, "typical height of a person, for the box-size "
-              "check, m", _positive),
+              "check, m", _positive, unit="m"),
     ParamSpec("camera.height_ratio_max", float, 2.0, "a box whose height is off the expected person "
               "height at the predicted depth by more than this factor is ignored (0 disables)",
               _non_negative),
@@ -188,7 +185,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "(0 disables)", _non_negative),
     ParamSpec("camera.track_confirm_frames", int, 0, "association over time: a tag uses only the "
               "boxes of one image track, bound after it was the tag's best box in this many frames "
-              "in a row (0: the best box of each frame, no tracks)", _non_negative),
+              "in a row (0: the best box of each frame, no tracks)", _non_negative, unit="frames"),
     ParamSpec("camera.track_evidence_chi2", float, 1.5, "a tag's image track is bound, and stays "
               "bound, only while its boxes' squared Mahalanobis distance from the radio-only "
               "estimate, per degree of freedom, averages at most this over the last "
@@ -199,32 +196,33 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "is at most this (0: no camera update before a track is bound)", _non_negative),
     ParamSpec("camera.track_unbound_frames", int, 2, "with track_unbound_chi2: frames in a row a "
               "track must be the tag's best box before it is used unbound (fewer: more camera "
-              "updates, more of them someone else's)", _positive),
+              "updates, more of them someone else's)", _positive, unit="frames"),
     ParamSpec("camera.track_release_misses", int, 3, "a tag's image track is released after its "
-              "box failed the gates in this many frames in a row", _positive),
+              "box failed the gates in this many frames in a row", _positive, unit="frames"),
     ParamSpec("camera.track_max_gap", float, 1.0, "an image track not seen for this long (s) ends",
-              _positive),
+              _positive, unit="s"),
     ParamSpec("camera.measurement", str, "pixel", "paper: back-projected x_obj with H = [1 0 0 0] "
               "(Eq. 18-21); image_plane: component along the image plane, sigma grows with depth; "
               "pixel: the box centre (u, v) with the projection's Jacobian",
               _one_of(CAMERA_MEASUREMENTS)),
     ParamSpec("camera.box_centre_height", float, 0.9, "pixel measurement: height of a person's box "
-              "centre above the floor, m", _positive),
+              "centre above the floor, m", _positive, unit="m"),
     ParamSpec("camera.sigma_obj", float, 0.2, "paper measurement: standard deviation of x_obj, m",
-              _positive),
+              _positive, unit="m"),
     ParamSpec("camera.sigma_pixels", float, 8.0, "image_plane and pixel measurements: box-centre "
-              "standard deviation, pixels (its metric share grows with depth)", _positive),
+              "standard deviation, pixels (its metric share grows with depth)", _positive, unit="px"),
     ParamSpec("camera.box_centre_bias", list, [0.0, 0.0], "the detector's mean box-centre offset "
-              "(right, down) in units of the box height, taken off every box centre", length=2),
+              "(right, down) in units of the box height, taken off every box centre", length=2,
+              unit="box heights"),
     ParamSpec("camera.sigma_tag_offset", float, 0.15, "image_plane and pixel measurements: spread "
               "of the tag around the body centre (hand vs body), m; with the offset learned "
-              "(lever_arm_sigma), only while standing", _positive),
+              "(lever_arm_sigma), only while standing", _positive, unit="m"),
     ParamSpec("camera.lever_arm_sigma", float, 0.07, "pixel measurement, sequential mode: prior "
               "standard deviation (m) of the tag's offset from the body centre, ahead and to the "
               "left of the walking direction, learned per tag while it walks (0: not learned)",
-              _non_negative),
+              _non_negative, unit="m"),
     ParamSpec("camera.lever_arm_sway", float, 0.15, "with lever_arm_sigma: spread (m) of the "
-              "tag around its learned offset while walking (a swinging hand)", _positive),
+              "tag around its learned offset while walking (a swinging hand)", _positive, unit="m"),
     # registration (module registration): zones are registration.zones.<name>: [x1, y1, ...]
     ParamSpec("registration.interior", list, ["interior"], "names of the registration.zones "
               "that make up the vehicle interior (registration is on once a zone is given)"),
@@ -233,50 +231,65 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "after the track crossed into that side through one); '*': every zone that is not "
               "interior"),
     ParamSpec("registration.door_margin", float, 0.1, "m: a track crossing the interior's "
-              "boundary this close to a door line counts as through the door", _non_negative),
+              "boundary this close to a door line counts as through the door", _non_negative, unit="m"),
     ParamSpec("registration.enter_probability", float, 0.73, "inside evidence accumulates while "
               "P(inside) is above this: d(evidence)/dt = logit(P) - logit(enter_probability)",
-              lambda v: None if 0.5 < v < 1.0 else "must be in (0.5, 1)"),
+              Valid("in (0.5, 1)", lambda v: 0.5 < v < 1.0)),
     ParamSpec("registration.leave_probability", float, 0.27, "outside evidence accumulates while "
               "P(inside) is below this: d(evidence)/dt = logit(leave_probability) - logit(P)",
-              lambda v: None if 0.0 < v < 0.5 else "must be in (0, 0.5)"),
+              Valid("in (0, 0.5)", lambda v: 0.0 < v < 0.5)),
     ParamSpec("registration.evidence", float, 1.8, "log-odds x seconds of evidence (|logit P| "
               "capped at registration.max_log_odds) that change the registered state after a "
-              "door crossing", _positive),
+              "door crossing", _positive, unit="log-odds·s"),
     ParamSpec("registration.first_evidence", float, 4.0, "log-odds x seconds of evidence for a "
-              "state with no door crossing to go by: a tag's first, or after a gap", _positive),
+              "state with no door crossing to go by: a tag's first, or after a gap", _positive,
+              unit="log-odds·s"),
     ParamSpec("registration.max_log_odds", float, 4.0, "cap on |logit P(inside)| per second of "
-              "evidence (one confident estimate cannot decide alone)", _positive),
+              "evidence (one confident estimate cannot decide alone)", _positive, unit="log-odds"),
     ParamSpec("registration.min_dwell_s", float, 0.5, "seconds the evidence run must last "
-              "before the state changes", _non_negative),
+              "before the state changes", _non_negative, unit="s"),
     ParamSpec("registration.approach_m", float, 1.0, "m: a door crossing by a track whose mean "
               "2-4 s before was closer than this to the crossing point (someone standing at "
-              "the door) needs first_evidence, not evidence", _non_negative),
+              "the door) needs first_evidence, not evidence", _non_negative, unit="m"),
     ParamSpec("registration.gap_s", float, 1.0, "s: an update this long after the tag's previous "
-              "one starts its path afresh (no door crossing is seen across the gap)", _positive),
+              "one starts its path afresh (no door crossing is seen across the gap)", _positive,
+              unit="s"),
     ParamSpec("registration.standing_alarm", float, 5.0, "nats: the test of a tag standing "
               "still (log-likelihood ratio of its ranges, moving filter against zero-velocity "
               "fit, CUSUM) says moving above this; while it stands, P(inside) is the fit's "
-              "(sequential mode; 0: off)", _non_negative),
+              "(sequential mode; 0: off)", _non_negative, unit="nats"),
     ParamSpec("registration.standing_walk", float, 0.005, "m^2/s: random walk of the position "
-              "of a tag standing still (shifting from foot to foot)", _positive),
+              "of a tag standing still (shifting from foot to foot)", _positive, unit="m²/s"),
     ParamSpec("registration.standing_min_s", float, 3.0, "s the zero-velocity fit must run "
-              "without an alarm before its estimate is used", _non_negative),
+              "without an alarm before its estimate is used", _non_negative, unit="s"),
 )
 NODE_SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "
-              "applied in stamp order; 0 applies each on arrival", _non_negative),
+              "applied in stamp order; 0 applies each on arrival", _non_negative, unit="s"),
     ParamSpec("time_jump", float, 1.0, "fusion_node: the node's clock going back by more than "
-              "this (s) resets the filters (a looped bag's /clock, a clock reset)", _positive),
+              "this (s) resets the filters (a looped bag's /clock, a clock reset)", _positive, unit="s"),
     ParamSpec("sensor_timeout", float, 1.0, "fusion_node: with no range for this long (s) the "
-              "output is predict-only and flagged in diagnostics", _positive),
+              "output is predict-only and flagged in diagnostics", _positive, unit="s"),
     ParamSpec("output_period", float, 0.1, "fusion_node: period (s) of the predict-only output "
-              "while ranges are missing", _positive),
-    ParamSpec("diagnostics_period", float, 1.0, "fusion_node: diagnostics period, s", _positive),
+              "while ranges are missing", _positive, unit="s"),
+    ParamSpec("diagnostics_period", float, 1.0, "fusion_node: diagnostics period, s", _positive,
+              unit="s"),
     ParamSpec("tag_height_sigma", float, 0.1, "fusion_node: standard deviation of the tag height "
-              "in the published covariance, m", _positive),
+              "in the published covariance, m", _positive, unit="m"),
     ParamSpec("publish_debug_image", bool, False, "fusion_node: overlay the projected predicted tag "
               "position on camera/image_raw as camera/debug_image (Fig. 4a)"),
+)
+# parameters whose names the user chooses (<...>); fusion_node takes them from the overrides
+PATTERN_SCHEMA: tuple[ParamSpec, ...] = (
+    ParamSpec(ANCHOR_PREFIX + "<frame_id>", list, None, "anchor position (x, y, z) in the world "
+              "frame, one per anchor (at least 3); frame_id is the Range's header.frame_id",
+              length=3, unit="m"),
+    ParamSpec(EXTRA_CAMERA_PREFIX + "<name>.<key>", list, None, "a further camera (topics "
+              "<name>/detections, <name>/camera_info): key is frame_id (default <name>_optical), "
+              "position, orientation (both required), intrinsics or distortion, as camera.<key>"),
+    ParamSpec(ZONE_PREFIX + "<name>", list, None, "zone polygon [x1, y1, x2, y2, ...] in the world "
+              "frame (registration is on once a zone is given; registration.interior names the "
+              "vehicle's)", unit="m"),
 )
 SPECS = {spec.name: spec for spec in SCHEMA + NODE_SCHEMA}
 
@@ -561,7 +574,7 @@ def _anchors(flat: Mapping[str, Any]) -> dict[str, tuple[float, float, float]]:
     anchors = {}
     for name, value in flat.items():
         if name.startswith(ANCHOR_PREFIX):
-            spec = ParamSpec(name, list, None, "anchor position (x, y, z), m", length=3)
+            spec = dataclasses.replace(PATTERN_SCHEMA[0], name=name)
             anchors[name[len(ANCHOR_PREFIX):]] = tuple(_checked(spec, value))
     if len(anchors) < 3:
         raise ParamError(f"anchors: need at least 3 anchors as anchors.<frame_id>: [x, y, z], got "

@@ -27,29 +27,49 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class ParamSpec:
+    """One driver parameter: default, description, unit and the values `validate` accepts."""
+
     name: str
     default: Any
     description: str
+    unit: str = ""
+    valid: str = ""
 
 
 PARAMETERS = (
-    ParamSpec("port", "/dev/ttyUSB0", "serial device path or pyserial URL (socket://, rfc2217://, loop://)"),
-    ParamSpec("baud", 115200, "serial line speed in baud (DWM1001 shell 115200, LinkTrack 921600)"),
-    ParamSpec("dialect", "rtb", "transceiver output format: " + ", ".join(DIALECTS)),
-    ParamSpec("tag_id", "tag_1", "tag id of the topic tags/<tag_id>/ranges for dialects without a tag address (dwm1001)"),
-    ParamSpec("tag_prefix", "tag_", "prefix of the tag id for dialects that report the tag address (rtb, nlink): tag_<address>"),
-    ParamSpec("anchor_frame_prefix", "anchor_", "header.frame_id of a range is <prefix><anchor address>"),
-    ParamSpec("anchors_frame", "map", "frame_id of the anchor position markers (dwm1001 reports positions)"),
-    ParamSpec("range_sigma", 0.1, "range standard deviation in m used where the dialect reports no quality"),
+    ParamSpec("port", "/dev/ttyUSB0", "serial device path or pyserial URL (socket://, rfc2217://, loop://)",
+              valid="a device path or pyserial URL"),
+    ParamSpec("baud", 115200, "serial line speed in baud (DWM1001 shell 115200, LinkTrack 921600)",
+              unit="baud", valid="> 0"),
+    ParamSpec("dialect", "rtb", "transceiver output format: " + ", ".join(DIALECTS),
+              valid="one of " + ", ".join(DIALECTS)),
+    ParamSpec("tag_id", "tag_1", "tag id of the topic tags/<tag_id>/ranges for dialects without a tag address (dwm1001)",
+              valid="a topic name token ([A-Za-z_][A-Za-z0-9_]*)"),
+    ParamSpec("tag_prefix", "tag_", "prefix of the tag id for dialects that report the tag address (rtb, nlink): tag_<address>",
+              valid="a topic name token start"),
+    ParamSpec("anchor_frame_prefix", "anchor_", "header.frame_id of a range is <prefix><anchor address>",
+              valid="not empty"),
+    ParamSpec("anchors_frame", "map", "frame_id of the anchor position markers (dwm1001 reports positions)",
+              valid="not empty"),
+    ParamSpec("range_sigma", 0.1, "range standard deviation in m used where the dialect reports no quality",
+              unit="m", valid="> 0"),
     ParamSpec("use_quality", True, "map the dialect's quality figure (RTB DQF, LinkTrack RSSI gap) to the variance"),
-    ParamSpec("quality_sigma_best", 0.05, "range standard deviation in m at the best quality (DQF 100 %, LOS)"),
-    ParamSpec("quality_sigma_worst", 1.0, "range standard deviation in m at the worst quality (DQF 0 %, NLOS)"),
-    ParamSpec("nlink_los_gap_db", 6.0, "LinkTrack rx_rssi - fp_rssi gap in dB at or below which quality is best"),
-    ParamSpec("nlink_nlos_gap_db", 10.0, "LinkTrack rx_rssi - fp_rssi gap in dB at or above which quality is worst"),
-    ParamSpec("min_range", 0.0, "smallest accepted range in m; smaller ones are rejected and counted"),
-    ParamSpec("max_range", 100.0, "largest accepted range in m; larger ones are rejected and counted"),
-    ParamSpec("reconnect_backoff_max", 2.0, "longest wait in s between tries to (re)open the port, at most 2"),
-    ParamSpec("diagnostics_period", 1.0, "period in s of the diagnostics message"),
+    ParamSpec("quality_sigma_best", 0.05, "range standard deviation in m at the best quality (DQF 100 %, LOS)",
+              unit="m", valid="> 0"),
+    ParamSpec("quality_sigma_worst", 1.0, "range standard deviation in m at the worst quality (DQF 0 %, NLOS)",
+              unit="m", valid="> 0"),
+    ParamSpec("nlink_los_gap_db", 6.0, "LinkTrack rx_rssi - fp_rssi gap in dB at or below which quality is best",
+              unit="dB"),
+    ParamSpec("nlink_nlos_gap_db", 10.0, "LinkTrack rx_rssi - fp_rssi gap in dB at or above which quality is worst",
+              unit="dB", valid="> nlink_los_gap_db"),
+    ParamSpec("min_range", 0.0, "smallest accepted range in m; smaller ones are rejected and counted",
+              unit="m", valid=">= 0"),
+    ParamSpec("max_range", 100.0, "largest accepted range in m; larger ones are rejected and counted",
+              unit="m", valid="> min_range"),
+    ParamSpec("reconnect_backoff_max", 2.0, "longest wait in s between tries to (re)open the port, at most 2",
+              unit="s", valid="in (0, 2]"),
+    ParamSpec("diagnostics_period", 1.0, "period in s of the diagnostics message",
+              unit="s", valid="> 0"),
 )
 
 
