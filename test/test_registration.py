@@ -350,6 +350,44 @@ def test_live_node_events_equal_evaluate(tmp_path):
         assert live == offline and len(live) == 1
     final = {kv.key: kv.value for kv in states[-1].status[0].values}
     assert states[-1].status[0].message == INSIDE and final["wsn_state"] == INSIDE
+    # make demo's decoder of a recording of these topics gives evaluate's transitions
+    from rclpy.serialization import serialize_message
+    from wsn_fusion_ros.graph_demo import transitions_from_recording
+    with bagio.BagWriter(tmp_path / "recorded") as writer:
+        for topic, messages in (("/registration/events", events),
+                                ("/registration/wsn_events", wsn_events),
+                                ("/registration/state", states)):
+            writer.add_topic(topic, "diagnostic_msgs/msg/DiagnosticArray")
+            for k, msg in enumerate(messages):
+                writer.write_raw(topic, serialize_message(msg), k)
+    decoded = sorted((t.filter, t.tag_id, t.event, t.state, f"{t.crossing_stamp:.9f}")
+                     for t in transitions_from_recording(tmp_path / "recorded"))
+    assert decoded == sorted((r["filter"], r["tag_id"], r["event"], r["state"],
+                              r["crossing_stamp"]) for r in rows)
+    assert len(decoded) == 4
+
+
+def test_event_rows_give_each_true_crossing_both_latencies_and_each_error():
+    from wsn_fusion_ros.filter.registration import Transition
+    from wsn_fusion_ros.registration_report import event_rows, score
+
+    config = RegistrationConfig({"car": CAR}, ("car",))
+    truth = {"tag_1": [(0.0, -1.0, 5.0), (9.9, -0.1, 5.0), (10.0, 0.5, 5.0), (20.0, 0.5, 5.0)]}
+
+    def t(name, event, previous, state, stamp):
+        return Transition("tag_1", name, event, previous, state, stamp - 0.5, 0.9, stamp)
+    transitions = [t("fused", OUTSIDE, UNKNOWN, OUTSIDE, 0.5), t("fused", BOARDED, OUTSIDE, INSIDE, 11.2),
+                   t("wsn", OUTSIDE, UNKNOWN, OUTSIDE, 0.5), t("wsn", BOARDED, OUTSIDE, INSIDE, 10.8),
+                   t("wsn", ALIGHTED, INSIDE, OUTSIDE, 14.0), t("wsn", BOARDED, OUTSIDE, INSIDE, 15.0)]
+    rows = event_rows(transitions, truth, config)
+    assert [(round(stamp, 3), tag, what) for stamp, tag, what, _ in rows] == [
+        (10.0, "tag_1", BOARDED), (14.0, "tag_1", "double_toggle (wsn)")]
+    assert rows[0][3] == pytest.approx({"fused": 1.2, "wsn": 0.8})
+    scores = score(transitions, truth, config)
+    assert scores["wsn"]["double_toggles"] == 1 and scores["fused"]["double_toggles"] == 0
+    assert scores["fused"]["median_latency_s"] == pytest.approx(1.2)
+    missed = event_rows(transitions[:3], truth, config)
+    assert missed[0][3] == {"fused": pytest.approx(1.2), "wsn": None}
 
 
 def _spin(executor, seconds):

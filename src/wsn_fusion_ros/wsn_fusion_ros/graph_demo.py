@@ -1,6 +1,6 @@
 """The live node graph of `make demo`, each node a separate process on a private, localhost-only
-DDS domain: bag_play -> fusion_node -> bag_record, scored against the bag's ground truth; and
-transceiver_emulator -> pty -> ranging_driver -> fusion_node."""
+DDS domain: bag_play -> fusion_node -> bag_record, scored against the bag's ground truth (poses,
+or registration events); and transceiver_emulator -> pty -> ranging_driver -> fusion_node."""
 from __future__ import annotations
 
 import os
@@ -15,11 +15,13 @@ from typing import Iterator
 
 from .bag import bagio
 from .evaluation import estimates_from_poses, metrics
+from .filter.registration import BOARDED, INSIDE, OUTSIDE, UNKNOWN, Transition
 from .plots import sigma_plot, trajectory_plot
 
 BIN = Path(sys.executable).parent
 READY_TIMEOUT_S = 60.0  # a node's first start compiles the filter kernels (about 20 s, 2 cores)
 OUTPUTS = ("/fused_pose", "/wsn_pose", "/odometry")
+REGISTRATION_OUTPUTS = ("/registration/events", "/registration/wsn_events", "/registration/state")
 
 
 def private_ros_env() -> dict[str, str]:
@@ -95,6 +97,50 @@ def play_through_fusion(bag: Path, params: Path, out: Path, rate: float) -> dict
             raise RuntimeError(f"bag_play failed: {player.stderr.strip()}")
         time.sleep(1.0)
     return score_recording(recorded)
+
+
+def registration_through_fusion(bag: Path, params: Path, out: Path, rate: float
+                                ) -> list[Transition]:
+    """bag_play -> fusion_node -> bag_record of the registration topics; the registered
+    transitions of both filters, as `evaluate` has them."""
+    env, recorded = private_ros_env(), out / "recorded"
+    with ExitStack() as stack:
+        stack.enter_context(process([exe("fusion_node"), "--ros-args", "--params-file", str(params)],
+                                    env, out / "fusion_node.log"))
+        recorder = stack.enter_context(process(
+            [exe("bag_record"), "-o", str(recorded), *REGISTRATION_OUTPUTS], env,
+            out / "bag_record.log"))
+        recorder_ready(recorder, out / "bag_record.log", REGISTRATION_OUTPUTS)
+        inputs = [t for t in bagio.topic_types(bag) if not t.endswith("ground_truth/pose")]
+        player = subprocess.run(play_args(bag, rate, "--topics", *inputs), env=env,
+                                capture_output=True, text=True, timeout=600)
+        if player.returncode != 0:
+            raise RuntimeError(f"bag_play failed: {player.stderr.strip()}")
+        time.sleep(1.0)
+    return transitions_from_recording(recorded)
+
+
+def transitions_from_recording(recorded: Path) -> list[Transition]:
+    """The events (`registration/events`, `registration/wsn_events`) as Transitions, and each
+    tag's first determination from `registration/state` where it is `outside` (a state, which
+    fusion_node publishes as no event)."""
+    events, first = [], {}
+    for message in bagio.read_messages(recorded, REGISTRATION_OUTPUTS):
+        for status in message.msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if message.topic != "/registration/state":
+                events.append(Transition(
+                    values["tag_id"], values["filter"], values["event"], values["previous"],
+                    INSIDE if values["event"] == BOARDED else OUTSIDE,
+                    float(values["crossing_stamp"]), float(values["probability"]),
+                    float(values["confirmed_stamp"])))
+                continue
+            for prefix, name in (("", "fused"), ("wsn_", "wsn")):
+                if (values["tag_id"], name) not in first and values[f"{prefix}state"] != UNKNOWN:
+                    first[(values["tag_id"], name)] = (values[f"{prefix}state"],
+                                                       float(values[f"{prefix}since"]))
+    return events + [Transition(tag, name, OUTSIDE, UNKNOWN, OUTSIDE, since, 0.0, since)
+                     for (tag, name), (state, since) in first.items() if state == OUTSIDE]
 
 
 def score_recording(recorded: Path) -> dict:

@@ -17,7 +17,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .filter.registration import INSIDE, OUTSIDE, RegistrationConfig, Transition, point_in_polygon
+from .filter.registration import (ALIGHTED, BOARDED, INSIDE, OUTSIDE, RegistrationConfig,
+                                  Transition, point_in_polygon)
 
 EARLY_S = 1.0  # s an event may precede the true crossing and still match it
 CSV_HEADER = ("filter", "tag_id", "event", "previous", "state", "crossing_stamp", "probability",
@@ -37,6 +38,10 @@ def true_transitions(truth: Sequence[tuple[float, float, float]], config: Regist
     return result
 
 
+MATCH, FALSE_REGISTRATION, DOUBLE_TOGGLE, REPEAT = ("match", "false_registration",
+                                                   "double_toggle", "repeat")
+
+
 def score(transitions: Sequence[Transition], truth: dict[str, Sequence[tuple[float, float, float]]],
           config: RegistrationConfig) -> dict:
     """{fused: {...}, wsn: {...}}: false/missed registrations, double toggles, latencies (s)."""
@@ -46,10 +51,16 @@ def score(transitions: Sequence[Transition], truth: dict[str, Sequence[tuple[flo
         latencies: list[float] = []
         crossings = 0
         for tag, track in truth.items():
-            regs = [r for r in transitions if r.tag_id == tag and r.filter == name]
             true = true_transitions(track, config)
             crossings += max(len(true) - 1, 0)
-            _score_tag(true, regs, counts, latencies)
+            judged, missed = judge_tag(true, [r for r in transitions
+                                              if r.tag_id == tag and r.filter == name])
+            counts["missed_registrations"] += missed
+            for _, label, latency in judged:
+                if label in (FALSE_REGISTRATION, DOUBLE_TOGGLE):
+                    counts[label + "s"] += 1
+                elif latency is not None:
+                    latencies.append(latency)
         result[name] = {**counts,
                         "median_latency_s": float(np.median(latencies)) if latencies else None,
                         "max_latency_s": float(np.max(latencies)) if latencies else None,
@@ -59,27 +70,48 @@ def score(transitions: Sequence[Transition], truth: dict[str, Sequence[tuple[flo
     return result
 
 
-def _score_tag(true: list[tuple[float, str]], regs: list[Transition], counts: dict,
-               latencies: list[float]) -> None:
-    registered = None
+def judge_tag(true: list[tuple[float, str]], regs: Sequence[Transition]
+              ) -> tuple[list[tuple[Transition, str, float | None]], int]:
+    """Each registered transition of one tag and filter as (transition, label, latency s: for the
+    match of a true crossing, else None), and the number of true transitions missed."""
+    judged: list[tuple[Transition, str, float | None]] = []
+    missed, registered = 0, None
     for k, (t_true, state) in enumerate(true):
         start = -np.inf if k == 0 else t_true - EARLY_S
         end = true[k + 1][0] - EARLY_S if k + 1 < len(true) else np.inf
-        window = [r for r in regs if start <= r.stamp < end]
         matched = registered == state and k > 0
-        for r in window:
+        for r in (r for r in regs if start <= r.stamp < end):
             if r.state == state:
-                if not matched:
-                    matched = True
-                    if k > 0:
-                        latencies.append(r.stamp - t_true)
-            elif r.state == INSIDE:
-                counts["false_registrations"] += 1
+                judged.append((r, REPEAT if matched else MATCH,
+                               r.stamp - t_true if not matched and k > 0 else None))
+                matched = True
             else:
-                counts["double_toggles"] += 1
+                judged.append((r, FALSE_REGISTRATION if r.state == INSIDE else DOUBLE_TOGGLE, None))
             registered = r.state
-        if not matched:
-            counts["missed_registrations"] += 1
+        missed += not matched
+    return judged, missed
+
+
+def event_rows(transitions: Sequence[Transition],
+               truth: dict[str, Sequence[tuple[float, float, float]]], config: RegistrationConfig
+               ) -> list[tuple[float, str, str, dict[str, float | None]]]:
+    """In time order, (stamp s, tag, what, {filter: latency s or None}): each true boarding or
+    alighting with each filter's latency (None: missed), and each false registration or double
+    toggle (what = the label and the filter, latencies empty)."""
+    rows = []
+    for tag, track in truth.items():
+        true = true_transitions(track, config)
+        judged = {name: judge_tag(true, [r for r in transitions
+                                         if r.tag_id == tag and r.filter == name])[0]
+                  for name in FILTERS}
+        for t_true, state in true[1:]:
+            latency = {name: next((lag for r, label, lag in judged[name] if label == MATCH
+                                   and lag is not None and abs(r.stamp - lag - t_true) < 1e-6),
+                                  None) for name in FILTERS}
+            rows.append((t_true, tag, BOARDED if state == INSIDE else ALIGHTED, latency))
+        rows += [(r.stamp, tag, f"{label} ({name})", {}) for name in FILTERS
+                 for r, label, _ in judged[name] if label in (FALSE_REGISTRATION, DOUBLE_TOGGLE)]
+    return sorted(rows, key=lambda row: (row[0], row[1]))
 
 
 def write_events(path: Path, transitions: Sequence[Transition]) -> None:

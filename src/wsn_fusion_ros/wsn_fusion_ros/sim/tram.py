@@ -77,8 +77,8 @@ class Walker(Person):
     def _segment(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
         points, cumulative, _, _ = self._knots
         walked = self._walked(t)
-        index = int(np.clip(np.searchsorted(cumulative, walked, side="left") - 1, 0,
-                            len(points) - 2))
+        index = min(max(int(np.searchsorted(cumulative, walked, side="left")) - 1, 0),
+                    len(points) - 2)
         a, b = points[index], points[index + 1]
         heading = (b - a) / (cumulative[index + 1] - cumulative[index])
         return a + heading * (walked - cumulative[index]), heading, walked
