@@ -20,7 +20,7 @@ STYLE = {"wsn": ("tab:red", "WSN only"), "fused": ("tab:blue", "WSN + camera")}
 def trajectory_plot(path: Path, series: Series, truth: Sequence[tuple[float, float, float]],
                     title: str) -> None:
     """Estimated and true trajectories in the floor plane."""
-    fig, ax = plt.subplots(figsize=(4.5, 7))
+    fig, ax = plt.subplots(figsize=(5, 7), layout="constrained")
     if truth:
         _, tx, ty = zip(*truth)
         ax.plot(tx, ty, "k-", lw=2, label="truth")
@@ -29,15 +29,14 @@ def trajectory_plot(path: Path, series: Series, truth: Sequence[tuple[float, flo
         colour, label = STYLE[name]
         ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1, label=label)
     ax.set(xlabel="x [m]", ylabel="y [m]", title=title, aspect="equal")
-    ax.legend(loc="best")
-    fig.tight_layout()
+    fig.legend(loc="outside lower center", ncols=3, fontsize="small")  # off the data
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 def sigma_plot(path: Path, series: Series, title: str) -> None:
     """A-posteriori standard deviation of x and y over time."""
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True, layout="constrained")
     for name, estimates in series.items():
         t0 = estimates[0].stamp
         t = np.array([e.stamp - t0 for e in estimates])
@@ -47,7 +46,6 @@ def sigma_plot(path: Path, series: Series, title: str) -> None:
             axis.plot(t, np.sqrt(cov[:, index, index]), color=colour, lw=1, label=label)
     axes[0].set(ylabel="sigma x [m]", title=title)
     axes[1].set(ylabel="sigma y [m]", xlabel="time [s]")
-    axes[0].legend(loc="best")
-    fig.tight_layout()
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside right upper", fontsize="small")
     fig.savefig(path, dpi=110)
     plt.close(fig)

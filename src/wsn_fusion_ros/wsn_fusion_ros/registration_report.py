@@ -143,8 +143,8 @@ def timeline_plot(path: Path, transitions: Sequence[Transition],
     for row, tag in enumerate(tags):
         true = true_transitions(truth[tag], config)
         end = max(t for t, _, _ in truth[tag])
-        bars = [(true, end, 0.27, 0.26)]
-        for offset, name in ((-0.0, "fused"), (-0.27, "wsn")):
+        bars = [(true, end, -0.27, 0.26)]  # the y axis is inverted: truth on top
+        for offset, name in ((0.0, "fused"), (0.27, "wsn")):
             regs = [(r.stamp, r.state) for r in transitions if r.tag_id == tag and r.filter == name]
             bars.append((regs, t1, offset, 0.24))
         for changes, stop, offset, height in bars:
