@@ -87,6 +87,13 @@ def main() -> None:
     lines = [
         "## Fusion core (`python bench/bench_fusion.py`)",
         "",
+        "Range update: one sequential range update (Jacobian, innovation, scalar Joseph update) "
+        "against FilterPy's ExtendedKalmanFilter with the same Jacobian and h functions, best of "
+        f"{REPEATS} × {NUMBER} calls. Real-time factor: the bag's duration over the best of "
+        f"{REPEATS} wall times of the fused and WSN-only filters (`run_fusion`) over the decoded "
+        "bag (bags/ from `make bags`), per mode; decoding and the whole `evaluate` command are "
+        "timed apart.",
+        "",
         "| measure | value | target |",
         "|---|---|---|",
         f"| range update (Jacobian + scalar Joseph update), FilterPy time / ours | "

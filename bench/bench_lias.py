@@ -84,7 +84,7 @@ def main() -> None:
     print("\nCommand: `python bench/bench_lias.py` (or `python bench/lias_to_bag.py --run fast "
           "/tmp/lias && evaluate /tmp/lias --params-file /tmp/lias.yaml --output-dir "
           "/tmp/lias_out`: default settings; `metrics.json` `range_errors` has what was "
-          "learned). The white-noise row is the filter before issue 13: over-confident (NEES far "
+          "learned). The white-noise row (`range_errors` off) is over-confident (NEES far "
           "above 2) because the ranges carry biases and errors correlated over seconds. The "
           "learned white noise sits at its floor (`range_errors.min_sigma`, 0.1 m): from one "
           "range to the next these ranges vary by a few cm; what moves the position is the "
