@@ -106,3 +106,43 @@ def test_every_parameter_the_detector_nodes_declare_is_documented(context, tmp_p
         rclpy.parameter.Parameter("source", value=str(video))])
     names = declared(source)
     assert "jpeg_quality" in names and names <= documented("video_source")
+
+
+DOC_PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def paragraphs(text: str) -> list[list[str]]:
+    """Runs of consecutive prose lines (code blocks and tables left out; a list item is its own
+    run)."""
+    text = re.sub(r"```.*?```", "", text, flags=re.S)
+    runs, run = [], []
+    for line in text.splitlines() + [""]:
+        prose = line.strip() and not line.lstrip().startswith(("|", "#"))
+        if run and (not prose or re.match(r"\s*(- |\d+\. )", line)):
+            runs.append(run)
+            run = []
+        if prose:
+            run.append(line)
+    return runs
+
+
+def test_readme_is_a_short_start_page():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 250
+    headings = re.findall(r"^## (.+)$", text, re.M)
+    assert headings[:4] == ["The two commands", "Running it on real hardware", "Topics", "Results"]
+    for page in re.findall(r"\(docs/([a-z-]+\.md)\)", text):
+        assert (ROOT / "docs" / page).is_file(), page
+
+
+@pytest.mark.parametrize("page", DOC_PAGES, ids=lambda p: p.name)
+def test_no_long_paragraph_and_no_history(page):
+    text = page.read_text()
+    assert max(len(run) for run in paragraphs(text)) <= 12
+    assert not re.search(r"\d\s*(→|->)\s*\d", text), "before -> after figures go to CHANGELOG.md"
+    assert not re.search(r"previous release|release before|since issue \d", text, re.I)
+
+
+def test_paragraph_counter_sees_prose_only():
+    text = "a\nb\n\n| t |\n|---|\n\n```bash\nx\ny\n```\nc\n- d\n  e\n- f\n"
+    assert paragraphs(text) == [["a", "b"], ["c"], ["- d", "  e"], ["- f"]]
