@@ -4,6 +4,7 @@ import time
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 import rclpy
 from builtin_interfaces.msg import Time
@@ -15,7 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from std_msgs.msg import Header
 
-from people_detector import detections, evaluation, imaging, ssd
+from people_detector import appearance, detections, evaluation, imaging, ssd
 from people_detector.detector_node import PeopleDetectorNode
 from people_detector.params import ParameterError
 from people_detector.video_source_node import VideoSourceNode
@@ -93,6 +94,9 @@ def test_image_in_detections_out_with_the_image_stamp(ros):
     assert (cloud.header.stamp.sec, cloud.header.stamp.nanosec) == (41, 500)
     assert cloud.header.frame_id == "camera_optical"
     assert len(detections.decode(cloud)) >= 3 and detector.processed == 1
+    descriptors = detections.decode_appearance(cloud)
+    assert descriptors.shape == (len(detections.decode(cloud)), appearance.LENGTH)
+    assert np.allclose((descriptors ** 2).sum(axis=1), len(appearance.PARTS), atol=1e-4)
 
 
 @pytest.mark.parametrize("backend, found", [("ssd", 5), ("hog", 3)])

@@ -4,6 +4,7 @@ people_detector:
   ros__parameters:
     image_transport: raw          # raw: camera/image_raw, compressed: camera/image_raw/compressed
     publish_debug_image: false    # camera/debug_image with boxes drawn
+    appearance: true              # each box's colour descriptor in the detections (field appearance)
     roi_px: [0, 0, 0, 0]          # [x, y, width, height] px; all zeros = whole frame
     opencv_threads: -1            # cv2.setNumThreads; -1 = OpenCV default (all cores)
     diagnostics_period_s: 1.0

@@ -1,7 +1,9 @@
 """The `camera/detections` wire layout: person boxes as a sensor_msgs/PointCloud2.
 
 One cloud per processed frame, one point per person, float32 fields `u`, `v` (box centre, pixels),
-`width`, `height` (pixels) and `score`. A cloud of width 0 says "frame processed, nobody found".
+`width`, `height` (pixels) and `score`; optionally `appearance`, a float32 field of count n (the
+box's descriptor, module `appearance`), which a decoder that does not know it skips. A cloud of
+width 0 says "frame processed, nobody found".
 The functions take the message classes as an argument, so the same code serves rclpy messages
 (`sensor_msgs.msg`) and rosbags messages (a typestore's `types`), and imports no ROS library.
 """
@@ -16,6 +18,7 @@ import numpy as np
 
 FIELD_NAMES = ("u", "v", "width", "height", "score")
 POINT_DTYPE = np.dtype([(name, "<f4") for name in FIELD_NAMES])
+APPEARANCE_FIELD = "appearance"
 FLOAT32 = 7  # sensor_msgs/PointField.FLOAT32
 
 
@@ -65,15 +68,23 @@ def rosbags_types(typestore: Any) -> Any:
     )
 
 
-def encode(boxes: Iterable[Box], header: Any, types: Any) -> Any:
-    """PointCloud2 (of the given message classes) carrying `boxes`, with `header` as given."""
-    points = np.array(
-        [(b.u, b.v, b.width, b.height, b.score) for b in boxes], dtype=POINT_DTYPE
-    )
-    fields = [
-        types.PointField(name=name, offset=4 * i, datatype=FLOAT32, count=1)
-        for i, name in enumerate(FIELD_NAMES)
-    ]
+def encode(boxes: Iterable[Box], header: Any, types: Any, appearance: np.ndarray | None = None
+           ) -> Any:
+    """PointCloud2 (of the given message classes) carrying `boxes`, with `header` as given, and
+    with `appearance` ((n, length) descriptors, one row per box) its `appearance` field."""
+    boxes = list(boxes)
+    layout = [(name, "<f4") for name in FIELD_NAMES]
+    if appearance is not None:
+        layout.append((APPEARANCE_FIELD, "<f4", (appearance.shape[1],)))
+    points = np.zeros(len(boxes), dtype=np.dtype(layout))
+    for name in FIELD_NAMES:
+        points[name] = [getattr(b, name) for b in boxes]
+    fields = [types.PointField(name=name, offset=4 * i, datatype=FLOAT32, count=1)
+              for i, name in enumerate(FIELD_NAMES)]
+    if appearance is not None:
+        points[APPEARANCE_FIELD] = appearance
+        fields.append(types.PointField(name=APPEARANCE_FIELD, offset=POINT_DTYPE.itemsize,
+                                       datatype=FLOAT32, count=appearance.shape[1]))
     data = np.frombuffer(points.tobytes(), dtype=np.uint8)
     if not _is_rosbags(types):
         data = data.tobytes()
@@ -83,8 +94,8 @@ def encode(boxes: Iterable[Box], header: Any, types: Any) -> Any:
         width=len(points),
         fields=fields,
         is_bigendian=False,
-        point_step=POINT_DTYPE.itemsize,
-        row_step=POINT_DTYPE.itemsize * len(points),
+        point_step=points.dtype.itemsize,
+        row_step=points.dtype.itemsize * len(points),
         data=data,
         is_dense=True,
     )
@@ -112,6 +123,26 @@ def decode(cloud: Any) -> list[Box]:
                       "offsets": list(offsets.values()), "itemsize": step})
     points = np.frombuffer(raw, dtype=dtype, count=count)
     return [Box(*(float(p[name]) for name in FIELD_NAMES)) for p in points]
+
+
+def decode_appearance(cloud: Any) -> np.ndarray | None:
+    """The boxes' descriptors (n, length) of a detections cloud, or None when it has none;
+    raises DetectionsFormatError for a field that does not fit its points."""
+    field = next((f for f in cloud.fields if f.name == APPEARANCE_FIELD), None)
+    if field is None:
+        return None
+    count, step, offset = int(field.count), int(cloud.point_step), int(field.offset)
+    points = int(cloud.width) * int(cloud.height)
+    if int(field.datatype) != FLOAT32 or count < 1 or not 0 <= offset <= step - 4 * count:
+        raise DetectionsFormatError(f"detections cloud field {APPEARANCE_FIELD} is not "
+                                    f"float32 x n inside its {step}-byte point")
+    raw = bytes(cloud.data)
+    if len(raw) < points * step:
+        raise DetectionsFormatError(f"detections cloud has {len(raw)} bytes, needs {points} x {step}")
+    endian = ">" if cloud.is_bigendian else "<"
+    dtype = np.dtype({"names": [APPEARANCE_FIELD], "formats": [(endian + "f4", (count,))],
+                      "offsets": [offset], "itemsize": step})
+    return np.frombuffer(raw, dtype=dtype, count=points)[APPEARANCE_FIELD].astype(np.float32)
 
 
 def _is_rosbags(types: Any) -> bool:

@@ -19,7 +19,7 @@ from rclpy.task import Future
 from sensor_msgs.msg import CompressedImage, Image, PointCloud2
 from std_msgs.msg import Header
 
-from . import detections, imaging
+from . import appearance, detections, imaging
 from .backends import DETECTOR_PARAMS, make_detector
 from .cli import declare_parameters, run_node
 from .detector import Detector, parse_roi
@@ -32,6 +32,9 @@ NODE_PARAMS: dict[str, Param] = {
                                     "camera/image_raw/compressed (CompressedImage, jpeg or png)",
                              "'raw' or 'compressed'"),
     "publish_debug_image": Param(False, "also publish camera/debug_image with the boxes drawn"),
+    "appearance": Param(True, "append each box's appearance descriptor (colour histograms of the "
+                              "upper and lower body, people_detector.appearance) to the "
+                              "detections as the float32 field `appearance`"),
     "roi_px": Param([0, 0, 0, 0], "search region [x, y, width, height] in px; all zeros = whole frame",
                     "[x, y, width, height] with x, y >= 0 and width, height > 0, or all zeros"),
     "opencv_threads": Param(-1, "OpenCV worker threads (cv2.setNumThreads): -1 = OpenCV default "
@@ -53,6 +56,7 @@ class PeopleDetectorNode(Node):
         cv2.setNumThreads(int(values["opencv_threads"]))
         self._detector = detector or make_detector(values)
         self._compressed = values["image_transport"] == "compressed"
+        self._appearance = values["appearance"]
         self._slot: LatestSlot[tuple[Any, float]] = LatestSlot()
         self._input_rate, self._processed_rate = RateMeter(), RateMeter()
         self.rejected: Counter[str] = Counter()
@@ -114,7 +118,9 @@ class PeopleDetectorNode(Node):
             self.get_logger().warning(f"image rejected: {exc}", throttle_duration_sec=5.0)
             return
         boxes = self._detector.detect(frame, self._roi)
-        self._detections.publish(detections.encode(boxes, msg.header, detections.rclpy_types()))
+        descriptors = appearance.describe_all(frame, boxes) if self._appearance else None
+        self._detections.publish(detections.encode(boxes, msg.header, detections.rclpy_types(),
+                                                   descriptors))
         if self._debug is not None:
             fields = imaging.bgr_to_image_fields(imaging.draw_boxes(frame, boxes))
             self._debug.publish(Image(header=msg.header, **fields))

@@ -1,9 +1,12 @@
-"""MOTChallenge box files and detection scoring (precision, recall, F1 at an IoU). No ROS imports."""
+"""MOTChallenge box files, detection scoring (precision, recall, F1 at an IoU) and the ROC AUC of
+a score that should tell pairs apart (appearance). No ROS imports."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, TextIO
+from typing import Callable, Iterable, Iterator, Mapping, Sequence, TextIO
+
+import numpy as np
 
 from .detections import Box
 
@@ -74,18 +77,42 @@ def score_sequence(detected: Mapping[int, list[Box]], truth: Mapping[int, list[B
 def read_mot(path: Path) -> dict[int, list[Box]]:
     """Boxes per frame of a MOTChallenge file (frame,id,x,y,w,h,conf,...); rows flagged 0 are ignored."""
     boxes: dict[int, list[Box]] = {}
+    for frame, _, box in _mot_rows(path):
+        boxes.setdefault(frame, []).append(box)
+    return boxes
+
+
+def read_mot_identities(path: Path) -> dict[int, dict[int, Box]]:
+    """{frame: {person id: box}} of a MOTChallenge ground-truth file (rows flagged 0 ignored)."""
+    people: dict[int, dict[int, Box]] = {}
+    for frame, identity, box in _mot_rows(path):
+        people.setdefault(frame, {})[identity] = box
+    return people
+
+
+def _mot_rows(path: Path) -> Iterator[tuple[int, int, Box]]:
     for number, line in enumerate(Path(path).read_text().splitlines(), 1):
         if not line.strip():
             continue
         cells = line.split(",")
         try:
-            frame, x, y, w, h = int(float(cells[0])), *(float(c) for c in cells[2:6])
+            frame, identity, x, y, w, h = (int(float(cells[0])), int(float(cells[1])),
+                                           *(float(c) for c in cells[2:6]))
             flag = float(cells[6]) if len(cells) > 6 else 1.0
         except (ValueError, IndexError):
             raise ValueError(f"{path}:{number}: not a MOTChallenge row: {line!r}") from None
         if flag != 0:
-            boxes.setdefault(frame, []).append(Box.from_corner(x, y, w, h, flag))
-    return boxes
+            yield frame, identity, Box.from_corner(x, y, w, h, flag)
+
+
+def roc_auc(positives: Sequence[float], negatives: Sequence[float]) -> float:
+    """Area under the ROC curve of scores that should rank `positives` above `negatives`: the
+    probability that a random positive scores higher (ties count half; Mann-Whitney U)."""
+    from scipy.stats import rankdata
+
+    ranks = rankdata(np.concatenate([positives, negatives]))
+    n_pos, n_neg = len(positives), len(negatives)
+    return float((ranks[:n_pos].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
 def write_mot_rows(out: TextIO, frame: int, boxes: Iterable[Box]) -> None:
@@ -93,3 +120,17 @@ def write_mot_rows(out: TextIO, frame: int, boxes: Iterable[Box]) -> None:
     for box in boxes:
         x, y = box.corner
         out.write(f"{frame},-1,{x:.1f},{y:.1f},{box.width:.1f},{box.height:.1f},{box.score:.4f},-1,-1,-1\n")
+
+
+def appearance_pairs(descriptors: Mapping[int, Mapping[int, np.ndarray]], min_gap: int,
+                     max_gap: int, similarity: Callable[[np.ndarray, np.ndarray], float]
+                     ) -> tuple[list[float], list[float]]:
+    """Similarities of every pair of boxes `min_gap`..`max_gap` frames apart ({frame: {person
+    id: descriptor}}): (the same person's, two different people's)."""
+    same, other = [], []
+    for first, people in descriptors.items():
+        for second in range(first + min_gap, first + max_gap + 1):
+            for i, a in people.items():
+                for j, b in descriptors.get(second, {}).items():
+                    (same if i == j else other).append(similarity(a, b))
+    return same, other
