@@ -14,6 +14,7 @@ from people_detector import detections
 from ..bag import bagio
 
 from .. import cli
+from .appearance import descriptors
 from .identity import identity_rows, write_identity
 from ..params import NODE_NAME
 from .deployments import with_uwb_errors
@@ -27,6 +28,7 @@ REGISTRATION = {"tram_stop": tram_registration}
 
 T = bagio.TYPESTORE.types
 PROG = "simulate"
+APPEARANCE_STREAM = 27  # the appearance descriptors' random stream: seed + this
 
 
 def header(stamp: float, frame_id: str) -> Any:
@@ -69,15 +71,20 @@ def truth_topic(tag_id: str, tag_ids: tuple[str, ...]) -> str:
     return "ground_truth/pose" if len(tag_ids) == 1 else f"tags/{tag_id}/ground_truth/pose"
 
 
-def write_bag(run: SimulatedRun, path: Path) -> None:
-    """Write a simulated run as an MCAP bag with the topics of DESIGN.md §4."""
+def write_bag(run: SimulatedRun, path: Path, appearance: bool = False) -> None:
+    """Write a simulated run as an MCAP bag with the topics of DESIGN.md §4; with `appearance`
+    each box carries its appearance descriptor (module `appearance`, from a random stream of its
+    own: the other draws of a seed are the same with or without it)."""
     scenario, types = run.scenario, detections.rosbags_types(bagio.TYPESTORE)
     tag_ids = scenario.tag_ids
     records = [(m.stamp, f"/tags/{tag}/ranges", _range_msg(m))
                for tag, ranges in run.ranges.items() for m in ranges]
-    for stamp, boxes, frame_id in run.frames:
+    looks = (descriptors(run.frames, run.identities, scenario.image_size[0],
+                         np.random.default_rng([scenario.seed, APPEARANCE_STREAM]))
+             if appearance else [None] * len(run.frames))
+    for (stamp, boxes, frame_id), look in zip(run.frames, looks, strict=True):
         name = frame_id.removesuffix("_optical")
-        cloud = detections.encode(boxes, header(stamp, frame_id), types)
+        cloud = detections.encode(boxes, header(stamp, frame_id), types, look)
         records += [(stamp, f"/{name}/detections", cloud),
                     (stamp, f"/{name}/camera_info", _camera_info(stamp, scenario, frame_id))]
     records += [(s, "/" + truth_topic(tag, tag_ids), _truth_msg(s, x, y, yaw, scenario.tag_height))
@@ -140,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
                         "<output>.yaml)")
     parser.add_argument("--identity-out", type=Path, help="identity CSV to write, whose each box "
                         "is (default: <output>.identity.csv)")
+    parser.add_argument("--appearance", action="store_true", help="give each box an appearance "
+                        "descriptor (field appearance of the detections, module sim.appearance)")
     parser.add_argument("--range-errors", choices=("scenario", "uwb"), default="scenario",
                         help="the scenario's own range errors, or uwb: as real UWB has them "
                         "(per-anchor biases 0.1-0.3 m, correlated errors with time constants "
@@ -151,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.range_errors == "uwb" and scenario.uwb is None:
             scenario = with_uwb_errors(scenario)
         run = simulate(scenario)
-        write_bag(run, args.output)
+        write_bag(run, args.output, args.appearance)
         params_path = args.params_out or args.output.with_suffix(".yaml")
         params_path.write_text(yaml.safe_dump(scenario_params(scenario), sort_keys=False, default_flow_style=None))
         identity_path = args.identity_out or args.output.with_suffix(".identity.csv")
