@@ -427,3 +427,21 @@ def test_tram_stop_scenario_people_and_params():
                 assert x >= 0.3 - 1e-9 or x < -CAR_WIDTH  # platform people 0.3 m from the wall
         assert crossings >= 10 and never >= 10
         assert all(x < CAR_WIDTH for x, _, _ in scenario.anchors.values())
+
+
+def test_the_demo_reports_measurements_the_node_refused_as_late(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.serialization import serialize_message
+
+    from wsn_fusion_ros.bag import bagio
+    from wsn_fusion_ros.graph_demo import late_counts
+
+    def diagnostics(stale):
+        values = [KeyValue(key="rejected_ranges.stamp_stale", value=str(stale)),
+                  KeyValue(key="rejected_ranges.gated", value="7")]
+        return DiagnosticArray(status=[DiagnosticStatus(name="fusion_node: tag_1", values=values)])
+    with bagio.BagWriter(tmp_path / "recorded") as writer:
+        writer.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
+        for k, stale in enumerate((0, 12)):
+            writer.write_raw("/diagnostics", serialize_message(diagnostics(stale)), k)
+    assert late_counts(tmp_path / "recorded") == {"rejected_ranges.stamp_stale": 12}

@@ -88,7 +88,7 @@ def registration_demo(run: tuple[str, Path, Path], folder: Path, seed: int) -> N
     """A tram stop through fusion_node (real time): boardings and alightings against the truth."""
     name, bag, params = run
     out = fresh_folder(folder / f"{name}-live")
-    transitions = registration_through_fusion(bag, params, out, rate=1.0)
+    transitions, late = registration_through_fusion(bag, params, out, rate=1.0)
     config = build_config(load_params_file(params), require_camera=False)
     truth = {tag: track for tag, track in load_bag(bag, config.tag_ids).truth.items() if track}
     registration_report.write_events(out / "registration_events.csv", transitions)
@@ -105,6 +105,9 @@ def registration_demo(run: tuple[str, Path, Path], folder: Path, seed: int) -> N
               f"registered, {score['false_registrations']} false, "
               f"{score['missed_registrations']} missed, {score['double_toggles']} double toggles, "
               f"median latency {'-' if median is None else f'{median:.2f}'} s")
+    if any(late.values()):
+        print(f"fusion_node fell behind the bag (refused as late: {late}): this machine was too "
+              "busy, so latencies are longer than on a free one")
     print(f"events and timeline: {out}/registration_events.csv, {out}/registration.png")
 
 

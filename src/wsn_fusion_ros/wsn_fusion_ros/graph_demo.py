@@ -22,6 +22,7 @@ BIN = Path(sys.executable).parent
 READY_TIMEOUT_S = 60.0  # a node's first start compiles the filter kernels (about 20 s, 2 cores)
 OUTPUTS = ("/fused_pose", "/wsn_pose", "/odometry")
 REGISTRATION_OUTPUTS = ("/registration/events", "/registration/wsn_events", "/registration/state")
+LATE_COUNTS = ("rejected_ranges.stamp_stale", "rejected_detections.stamp_stale", "dropped_late")
 
 
 def private_ros_env() -> dict[str, str]:
@@ -100,24 +101,35 @@ def play_through_fusion(bag: Path, params: Path, out: Path, rate: float) -> dict
 
 
 def registration_through_fusion(bag: Path, params: Path, out: Path, rate: float
-                                ) -> list[Transition]:
-    """bag_play -> fusion_node -> bag_record of the registration topics; the registered
-    transitions of both filters, as `evaluate` has them."""
+                                ) -> tuple[list[Transition], dict[str, int]]:
+    """bag_play -> fusion_node -> bag_record of the registration topics and diagnostics; the
+    registered transitions of both filters, as `evaluate` has them, and the node's own counts of
+    measurements it refused as late (a machine too slow for the load)."""
     env, recorded = private_ros_env(), out / "recorded"
     with ExitStack() as stack:
         stack.enter_context(process([exe("fusion_node"), "--ros-args", "--params-file", str(params)],
                                     env, out / "fusion_node.log"))
         recorder = stack.enter_context(process(
-            [exe("bag_record"), "-o", str(recorded), *REGISTRATION_OUTPUTS], env,
+            [exe("bag_record"), "-o", str(recorded), *REGISTRATION_OUTPUTS, "/diagnostics"], env,
             out / "bag_record.log"))
-        recorder_ready(recorder, out / "bag_record.log", REGISTRATION_OUTPUTS)
+        recorder_ready(recorder, out / "bag_record.log", (*REGISTRATION_OUTPUTS, "/diagnostics"))
         inputs = [t for t in bagio.topic_types(bag) if not t.endswith("ground_truth/pose")]
         player = subprocess.run(play_args(bag, rate, "--topics", *inputs), env=env,
                                 capture_output=True, text=True, timeout=600)
         if player.returncode != 0:
             raise RuntimeError(f"bag_play failed: {player.stderr.strip()}")
         time.sleep(1.0)
-    return transitions_from_recording(recorded)
+    return transitions_from_recording(recorded), late_counts(recorded)
+
+
+def late_counts(recorded: Path) -> dict[str, int]:
+    """From the node's last diagnostics: measurements refused as stale or dropped late."""
+    last = None
+    for message in bagio.read_messages(recorded, ("/diagnostics",)):
+        if message.msg.status:
+            last = message.msg.status[0]
+    values = {kv.key: kv.value for kv in last.values} if last else {}
+    return {key: int(values[key]) for key in LATE_COUNTS if key in values}
 
 
 def transitions_from_recording(recorded: Path) -> list[Transition]:
