@@ -157,7 +157,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("range_errors.whiteness_memory", float, 5.0, "s: time constant of the average of "
               "successive innovations' normalised product per anchor; while it is positive "
               "(errors last longer than the model allows: an excess path, a body in the way) the "
-              "correlated errors' variance grows by exp(whiteness_gain x average), at most 10x "
+              "correlated errors' variance grows by exp(whiteness_gain x average), less the "
+              "average's own scatter for white innovations (module range_errors), at most 10x "
               "(0: off)", _non_negative, unit="s"),
     ParamSpec("range_errors.whiteness_gain", float, 15.0, "see whiteness_memory: how strongly "
               "innovations that are not white raise the correlated errors' variance",

@@ -69,24 +69,38 @@ class CorrelationLearner:
     product, averaged with time constant `memory` (s), raises the variance of the anchor's own
     correlated error by exp(`gain` x average) while positive (an error that lasts longer than
     the model allows: a wall or a body in the way), within [1, `limit`]; the shared error's by
-    the mean of the anchors' averages."""
+    the mean of the anchors' averages.
+
+    The average is an estimate with a spread of its own: for white innovations the products
+    have mean 0 and variance 1 and are uncorrelated, so it scatters with variance `spread`, the
+    sum of its squared weights (about alpha / 2 for weight alpha per product; +-0.16 for an
+    anchor ranged 4 times a second, 5 s memory). exp(gain x average) of a scattered average is
+    too large on the mean by exp(gain^2 spread / 2) (a log-normal's mean), which read a
+    white-noise tag's scatter as correlated error: variance 2-10x on its anchors a fifth of the
+    time. The factor is therefore exp(gain x (average - gain x spread / 2)), whose mean is
+    exp(gain x the true average) for a normal scatter."""
 
     def __init__(self, memory: float, gain: float, limit: float = 10.0,
                  max_gap: float = 1.0) -> None:
         self.memory, self.gain, self.limit, self.max_gap = memory, gain, limit, max_gap
         self.rho: dict[str, float] = {}
+        self.spread: dict[str, float] = {}  # the average's variance for white innovations
         self.previous: dict[str, tuple[float, float]] = {}
 
     def scale(self, anchor: str) -> float:
         """The factor on the variance of an anchor's own correlated error."""
-        return self._scale(self.rho.get(anchor, 0.0))
+        return self._scale(self.rho.get(anchor, 0.0), self.spread.get(anchor, 0.0))
 
     def shared_scale(self) -> float:
-        """The factor on the variance of the correlated error all anchors share."""
-        return self._scale(sum(self.rho.values()) / len(self.rho)) if self.rho else 1.0
+        """The factor on the variance of the correlated error all anchors share (the mean of
+        the anchors' averages, whose spread is the sum of theirs over n^2)."""
+        n = len(self.rho)
+        return (self._scale(sum(self.rho.values()) / n, sum(self.spread.values()) / n**2)
+                if n else 1.0)
 
-    def _scale(self, rho: float) -> float:
-        return float(min(max(np.exp(self.gain * rho), 1.0), self.limit))
+    def _scale(self, rho: float, spread: float) -> float:
+        exponent = self.gain * (rho - 0.5 * self.gain * spread)
+        return float(min(max(np.exp(exponent), 1.0), self.limit))
 
     def learn(self, anchor: str, stamp: float, innovation: float, variance: float) -> None:
         """Take in one applied range's innovation (m) and its variance (m^2, h P h^T + r)."""
@@ -98,6 +112,7 @@ class CorrelationLearner:
             alpha = 1.0 - np.exp(-elapsed / self.memory)
             rho = self.rho.get(anchor, 0.0)
             self.rho[anchor] = rho + alpha * (z * previous[1] - rho)
+            self.spread[anchor] = (1.0 - alpha)**2 * self.spread.get(anchor, 0.0) + alpha**2
 
 
 @njit(cache=True)
