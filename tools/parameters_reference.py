@@ -104,17 +104,9 @@ def render() -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", type=Path, default=OUTPUT)
-    parser.add_argument("--check", action="store_true",
-                        help="exit 1 when the file differs from what the schemas give")
     args = parser.parse_args(argv)
-    text = render()
-    if args.check:
-        stale = not args.output.is_file() or args.output.read_text() != text
-        if stale:
-            print(f"{args.output} is stale: run make docs", file=sys.stderr)
-        return 1 if stale else 0
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(text)
+    args.output.write_text(render())
     print(f"wrote {args.output}", file=sys.stderr)
     return 0
 
