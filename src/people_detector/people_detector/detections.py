@@ -115,13 +115,7 @@ def decode(cloud: Any) -> list[Box]:
     if outside:
         raise DetectionsFormatError(f"detections cloud field(s) {', '.join(outside)} lie outside "
                                     f"its {step}-byte point")
-    raw = bytes(cloud.data)
-    if len(raw) < count * step:
-        raise DetectionsFormatError(f"detections cloud has {len(raw)} bytes, needs {count} x {step}")
-    endian = ">" if cloud.is_bigendian else "<"
-    dtype = np.dtype({"names": list(offsets), "formats": [endian + "f4"] * len(offsets),
-                      "offsets": list(offsets.values()), "itemsize": step})
-    points = np.frombuffer(raw, dtype=dtype, count=count)
+    points = _points(cloud, count, {name: (offset, 1) for name, offset in offsets.items()})
     return [Box(*(float(p[name]) for name in FIELD_NAMES)) for p in points]
 
 
@@ -136,13 +130,21 @@ def decode_appearance(cloud: Any) -> np.ndarray | None:
     if int(field.datatype) != FLOAT32 or count < 1 or not 0 <= offset <= step - 4 * count:
         raise DetectionsFormatError(f"detections cloud field {APPEARANCE_FIELD} is not "
                                     f"float32 x n inside its {step}-byte point")
-    raw = bytes(cloud.data)
-    if len(raw) < points * step:
-        raise DetectionsFormatError(f"detections cloud has {len(raw)} bytes, needs {points} x {step}")
-    endian = ">" if cloud.is_bigendian else "<"
-    dtype = np.dtype({"names": [APPEARANCE_FIELD], "formats": [(endian + "f4", (count,))],
-                      "offsets": [offset], "itemsize": step})
-    return np.frombuffer(raw, dtype=dtype, count=points)[APPEARANCE_FIELD].astype(np.float32)
+    values = _points(cloud, points, {APPEARANCE_FIELD: (offset, count)})[APPEARANCE_FIELD]
+    return values.reshape(points, count).astype(np.float32)
+
+
+def _points(cloud: Any, count: int, fields: dict[str, tuple[int, int]]) -> np.ndarray:
+    """The cloud's `count` points as a structured array of its float32 `fields` ({name: (byte
+    offset, values per point)}); DetectionsFormatError when the data is too short."""
+    step, raw = int(cloud.point_step), bytes(cloud.data)
+    if len(raw) < count * step:
+        raise DetectionsFormatError(f"detections cloud has {len(raw)} bytes, needs {count} x {step}")
+    f4 = (">" if cloud.is_bigendian else "<") + "f4"
+    dtype = np.dtype({"names": list(fields),
+                      "formats": [f4 if n == 1 else (f4, (n,)) for _, n in fields.values()],
+                      "offsets": [offset for offset, _ in fields.values()], "itemsize": step})
+    return np.frombuffer(raw, dtype=dtype, count=count)
 
 
 def _is_rosbags(types: Any) -> bool:

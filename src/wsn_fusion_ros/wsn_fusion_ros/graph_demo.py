@@ -82,22 +82,29 @@ def play_args(bag: Path, rate: float, *extra: str,
             "--wait-timeout", f"{wait_timeout_s:g}", "--delay", "1"]
 
 
-def play_through_fusion(bag: Path, params: Path, out: Path, rate: float) -> dict:
-    """bag_play -> fusion_node -> bag_record; returns message counts and live metrics."""
-    env, recorded = private_ros_env(), out / "recorded"
+def play_and_record(bag: Path, params: Path, out: Path, rate: float, recorded: tuple[str, ...],
+                    ready: tuple[str, ...], *play_extra: str) -> Path:
+    """bag_play (with `play_extra` arguments) -> fusion_node -> bag_record of the `recorded`
+    topics, once the recorder has each of `ready`; the recording's path."""
+    env, recording = private_ros_env(), out / "recorded"
     with ExitStack() as stack:
         stack.enter_context(process([exe("fusion_node"), "--ros-args", "--params-file", str(params)],
                                     env, out / "fusion_node.log"))
         recorder = stack.enter_context(process(
-            [exe("bag_record"), "-o", str(recorded), *OUTPUTS, "/ground_truth/pose"], env,
-            out / "bag_record.log"))
-        recorder_ready(recorder, out / "bag_record.log", OUTPUTS)
-        player = subprocess.run(play_args(bag, rate), env=env, capture_output=True, text=True,
-                                timeout=300)
+            [exe("bag_record"), "-o", str(recording), *recorded], env, out / "bag_record.log"))
+        recorder_ready(recorder, out / "bag_record.log", ready)
+        player = subprocess.run(play_args(bag, rate, *play_extra), env=env, capture_output=True,
+                                text=True, timeout=600)
         if player.returncode != 0:
             raise RuntimeError(f"bag_play failed: {player.stderr.strip()}")
         time.sleep(1.0)
-    return score_recording(recorded)
+    return recording
+
+
+def play_through_fusion(bag: Path, params: Path, out: Path, rate: float) -> dict:
+    """bag_play -> fusion_node -> bag_record; returns message counts and live metrics."""
+    return score_recording(play_and_record(bag, params, out, rate,
+                                           (*OUTPUTS, "/ground_truth/pose"), OUTPUTS))
 
 
 def registration_through_fusion(bag: Path, params: Path, out: Path, rate: float
@@ -105,20 +112,9 @@ def registration_through_fusion(bag: Path, params: Path, out: Path, rate: float
     """bag_play -> fusion_node -> bag_record of the registration topics and diagnostics; the
     registered transitions of both filters, as `evaluate` has them, and the node's own counts of
     measurements it refused as late (a machine too slow for the load)."""
-    env, recorded = private_ros_env(), out / "recorded"
-    with ExitStack() as stack:
-        stack.enter_context(process([exe("fusion_node"), "--ros-args", "--params-file", str(params)],
-                                    env, out / "fusion_node.log"))
-        recorder = stack.enter_context(process(
-            [exe("bag_record"), "-o", str(recorded), *REGISTRATION_OUTPUTS, "/diagnostics"], env,
-            out / "bag_record.log"))
-        recorder_ready(recorder, out / "bag_record.log", (*REGISTRATION_OUTPUTS, "/diagnostics"))
-        inputs = [t for t in bagio.topic_types(bag) if not t.endswith("ground_truth/pose")]
-        player = subprocess.run(play_args(bag, rate, "--topics", *inputs), env=env,
-                                capture_output=True, text=True, timeout=600)
-        if player.returncode != 0:
-            raise RuntimeError(f"bag_play failed: {player.stderr.strip()}")
-        time.sleep(1.0)
+    topics = (*REGISTRATION_OUTPUTS, "/diagnostics")
+    inputs = [t for t in bagio.topic_types(bag) if not t.endswith("ground_truth/pose")]
+    recorded = play_and_record(bag, params, out, rate, topics, topics, "--topics", *inputs)
     return transitions_from_recording(recorded), late_counts(recorded)
 
 
