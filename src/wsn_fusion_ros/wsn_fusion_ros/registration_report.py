@@ -53,14 +53,13 @@ def score(transitions: Sequence[Transition], truth: dict[str, Sequence[tuple[flo
         for tag, track in truth.items():
             true = true_transitions(track, config)
             crossings += max(len(true) - 1, 0)
-            judged, missed = judge_tag(true, [r for r in transitions
-                                              if r.tag_id == tag and r.filter == name])
+            judged, missed = judge_tag(true, _of(transitions, tag, name))
             counts["missed_registrations"] += missed
-            for _, label, latency in judged:
+            for r, label, k in judged:
                 if label in (FALSE_REGISTRATION, DOUBLE_TOGGLE):
                     counts[label + "s"] += 1
-                elif latency is not None:
-                    latencies.append(latency)
+                elif label == MATCH and k > 0:
+                    latencies.append(r.stamp - true[k][0])
         result[name] = {**counts,
                         "median_latency_s": float(np.median(latencies)) if latencies else None,
                         "max_latency_s": float(np.max(latencies)) if latencies else None,
@@ -71,10 +70,11 @@ def score(transitions: Sequence[Transition], truth: dict[str, Sequence[tuple[flo
 
 
 def judge_tag(true: list[tuple[float, str]], regs: Sequence[Transition]
-              ) -> tuple[list[tuple[Transition, str, float | None]], int]:
-    """Each registered transition of one tag and filter as (transition, label, latency s: for the
-    match of a true crossing, else None), and the number of true transitions missed."""
-    judged: list[tuple[Transition, str, float | None]] = []
+              ) -> tuple[list[tuple[Transition, str, int]], int]:
+    """Each registered transition of one tag and filter as (transition, label, k: the true
+    transition whose window it falls in; a MATCH with k > 0 has latency stamp - true[k] stamp),
+    and the number of true transitions missed."""
+    judged: list[tuple[Transition, str, int]] = []
     missed, registered = 0, None
     for k, (t_true, state) in enumerate(true):
         start = -np.inf if k == 0 else t_true - EARLY_S
@@ -82,11 +82,10 @@ def judge_tag(true: list[tuple[float, str]], regs: Sequence[Transition]
         matched = registered == state and k > 0
         for r in (r for r in regs if start <= r.stamp < end):
             if r.state == state:
-                judged.append((r, REPEAT if matched else MATCH,
-                               r.stamp - t_true if not matched and k > 0 else None))
+                judged.append((r, REPEAT if matched else MATCH, k))
                 matched = True
             else:
-                judged.append((r, FALSE_REGISTRATION if r.state == INSIDE else DOUBLE_TOGGLE, None))
+                judged.append((r, FALSE_REGISTRATION if r.state == INSIDE else DOUBLE_TOGGLE, k))
             registered = r.state
         missed += not matched
     return judged, missed
@@ -101,17 +100,19 @@ def event_rows(transitions: Sequence[Transition],
     rows = []
     for tag, track in truth.items():
         true = true_transitions(track, config)
-        judged = {name: judge_tag(true, [r for r in transitions
-                                         if r.tag_id == tag and r.filter == name])[0]
-                  for name in FILTERS}
-        for t_true, state in true[1:]:
-            latency = {name: next((lag for r, label, lag in judged[name] if label == MATCH
-                                   and lag is not None and abs(r.stamp - lag - t_true) < 1e-6),
-                                  None) for name in FILTERS}
+        judged = {name: judge_tag(true, _of(transitions, tag, name))[0] for name in FILTERS}
+        for k, (t_true, state) in enumerate(true[1:], 1):
+            latency = {name: next((r.stamp - t_true for r, label, j in judged[name]
+                                   if label == MATCH and j == k), None) for name in FILTERS}
             rows.append((t_true, tag, BOARDED if state == INSIDE else ALIGHTED, latency))
         rows += [(r.stamp, tag, f"{label} ({name})", {}) for name in FILTERS
                  for r, label, _ in judged[name] if label in (FALSE_REGISTRATION, DOUBLE_TOGGLE)]
     return sorted(rows, key=lambda row: (row[0], row[1]))
+
+
+def _of(transitions: Sequence[Transition], tag: str, name: str) -> list[Transition]:
+    """The transitions of one tag and filter, in order."""
+    return [r for r in transitions if r.tag_id == tag and r.filter == name]
 
 
 def write_events(path: Path, transitions: Sequence[Transition]) -> None:
@@ -145,7 +146,7 @@ def timeline_plot(path: Path, transitions: Sequence[Transition],
         end = max(t for t, _, _ in truth[tag])
         bars = [(true, end, -0.27, 0.26)]  # the y axis is inverted: truth on top
         for offset, name in ((0.0, "fused"), (0.27, "wsn")):
-            regs = [(r.stamp, r.state) for r in transitions if r.tag_id == tag and r.filter == name]
+            regs = [(r.stamp, r.state) for r in _of(transitions, tag, name)]
             bars.append((regs, t1, offset, 0.24))
         for changes, stop, offset, height in bars:
             for (start, state), following in zip(changes, [*changes[1:], (stop, None)]):
