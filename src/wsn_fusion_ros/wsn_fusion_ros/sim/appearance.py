@@ -26,9 +26,7 @@ import numpy as np
 from people_detector.appearance import LENGTH, PART_LENGTH, PARTS
 from people_detector.detections import Box
 
-from .simulation import FALSE_POSITIVE
-
-MERGED_PREFIX = "merged:"
+from .identity import people_in
 
 
 @dataclass(frozen=True)
@@ -70,11 +68,9 @@ def descriptors(frames: Sequence[tuple[float, Sequence[Box], str]],
     for (stamp, boxes, camera), labels in zip(frames, identities, strict=True):
         rows = []
         for box, label in zip(boxes, labels, strict=True):
-            if label == FALSE_POSITIVE:
-                seen = _random_histogram(rng, model.diversity)
-            else:
-                people = label.removeprefix(MERGED_PREFIX).split("+")
-                seen = np.mean([_view(look(p, camera, stamp), model, rng) for p in people], axis=0)
+            people = people_in(label)
+            seen = (np.mean([_view(look(p, camera, stamp), model, rng) for p in people], axis=0)
+                    if people else _random_histogram(rng, model.diversity))  # clutter
             share = model.lighting * float(np.clip(box.u / image_width, 0.0, 1.0))
             rows.append(np.sqrt((1 - share) * seen + share * illuminant).ravel())
         result.append(np.array(rows, np.float32).reshape(-1, LENGTH))
