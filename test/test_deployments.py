@@ -34,7 +34,7 @@ def site(name: str):
 def test_the_default_range_model_costs_no_accuracy_on_a_new_site(name):
     _, _, default, off = site(name)
     assert default["rmse_2d"] <= 1.02 * off["rmse_2d"]
-    assert default["nees_mean"] < off["nees_mean"] / 2.5  # and is far more honest
+    assert default["nees_mean"] <= 4.0 < off["nees_mean"] / 2.5  # honest, the white model is not
 
 
 @pytest.mark.parametrize("name", SITES)

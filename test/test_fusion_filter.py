@@ -193,8 +193,8 @@ def test_range_step_is_predict_then_gated_scalar_update():
         expected = ekf.update_scalar(xp, Pp, distance - predicted_range(xp, ANCHOR, 1.0),
                                      range_jacobian(xp, ANCHOR, 1.0), variance, 10.83)
         x_new, P_new, accepted, innovation, hph = _range_step(
-            x, P, dt, 0.5, NONE, NONE, ANCHOR[None, :], 0, NO_COLUMNS, NO_COLUMNS, distance,
-            variance, 1.0, 10.83, 0.0)
+            x, P, dt, 0.5, NONE, NONE, ANCHOR[None, :], 0, NO_COLUMNS, NO_COLUMNS,
+            np.ones(4), distance, variance, 1.0, 10.83, 0.0)
         h = range_jacobian(xp, ANCHOR, 1.0)
         assert innovation == pytest.approx(distance - predicted_range(xp, ANCHOR, 1.0))
         assert hph == pytest.approx(h @ Pp @ h)

@@ -14,6 +14,7 @@ from wsn_fusion_ros.params import ParamError, build_config
 
 ROOT = Path(__file__).resolve().parents[1]
 NONE = motion.NO_ERROR_STATES
+ALL = np.ones(motion.STATE_DIM)  # every state takes its full gain
 ANCHORS = {"a0": (0.0, 0.0, 2.0), "a1": (8.0, 0.0, 2.0), "a2": (8.0, 8.0, 2.0),
            "a3": (0.0, 8.0, 2.0), "a4": (4.0, 0.0, 2.5), "a5": (0.0, 4.0, 2.5)}
 TAG_HEIGHT = 1.0
@@ -102,6 +103,39 @@ def test_scalar_joseph_update_is_the_dense_joseph_form():
     assert np.allclose(P_new, I_KH @ P @ I_KH.T + r * np.outer(K, K)) and np.array_equal(P_new, P_new.T)
 
 
+def test_a_partial_update_moves_each_state_by_its_share_of_the_gain_with_an_exact_covariance():
+    rng = np.random.default_rng(7)
+    n = 9
+    a = rng.normal(size=(n, n))
+    x, P, h, r = rng.normal(size=n), a @ a.T + np.eye(n), rng.normal(size=n), 0.3
+    share = np.ones(n)
+    share[[4, 6]] = 0.2, 0.0  # a bias learning slowly, one not at all (a consider state)
+    K = share * (P @ h) / (h @ P @ h + r)
+    I_KH = np.eye(n) - np.outer(K, h)
+    x_new, P_new, accepted = ekf.joseph_scalar(x, P, 0.4, h, r, 0.0, share)
+    assert accepted and np.allclose(x_new, x + 0.4 * K)
+    assert np.allclose(P_new, I_KH @ P @ I_KH.T + r * np.outer(K, K))
+    assert x_new[6] == x[6] and P_new[6, 6] == pytest.approx(P[6, 6])
+    full = ekf.update_scalar(x, P, 0.4, h, r)
+    assert np.trace(P_new) > np.trace(full[1])  # what was not learned stays uncertain
+
+
+def test_only_the_bias_states_take_a_share_of_the_gain():
+    errors = ErrorStates(config(**{"range_errors.bias": "per_anchor",
+                                   "range_errors.bias_gain": 0.3}).range_errors, ANCHORS)
+    bias_columns = [errors.columns[a][errors.kinds[a] == 0][0] for a in ANCHORS]
+    assert np.all(errors.gain_share[bias_columns] == 0.3)
+    others = np.setdiff1d(np.arange(len(errors.gain_share)), bias_columns)
+    assert len(others) == motion.STATE_DIM + errors.dim - len(ANCHORS)
+    assert np.all(errors.gain_share[others] == 1.0)
+
+
+@pytest.mark.parametrize("share", [0.0, 1.5])
+def test_a_bias_gain_outside_0_1_is_a_one_line_error(share):
+    with pytest.raises(ParamError, match=r"^range_errors.bias_gain: must be in \(0, 1\]"):
+        config(**{"range_errors.bias_gain": share})
+
+
 def test_a_common_bias_is_learned_and_keeps_the_covariance_honest():
     biased = {anchor: 0.2 for anchor in ANCHORS}
     learning = TagTracker(config(), None)
@@ -152,18 +186,18 @@ def test_a_range_too_long_for_its_innovation_gets_the_huber_weight():
     for excess in (-0.5, 0.1, 0.5):  # a short one and one within k sigma: the plain update
         distance = float(np.linalg.norm([2.0, 3.0, -1.0])) + excess
         plain = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS,
-                            NO_COLUMNS, distance, variance, 1.0, 0.0, 0.0)
+                            NO_COLUMNS, ALL, distance, variance, 1.0, 0.0, 0.0)
         robust = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS,
-                             NO_COLUMNS, distance, variance, 1.0, 0.0, k)
+                             NO_COLUMNS, ALL, distance, variance, 1.0, 0.0, k)
         e = plain[3] / np.sqrt(plain[4] + variance)
         if e <= k:
             assert np.array_equal(plain[0], robust[0]) and np.array_equal(plain[1], robust[1])
             continue
         expected = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS,
-                               NO_COLUMNS, distance, variance * e / k, 1.0, 0.0, 0.0)
+                               NO_COLUMNS, ALL, distance, variance * e / k, 1.0, 0.0, 0.0)
         assert np.allclose(robust[0], expected[0]) and np.allclose(robust[1], expected[1])
     gated = _range_step(x, P, 0.0, 0.5, NONE, NONE, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS,
-                        distance + 3.0, variance, 1.0, 10.83, k)
+                        ALL, distance + 3.0, variance, 1.0, 10.83, k)
     assert not gated[2]  # the gate judges the unweighted innovation
 
 

@@ -63,6 +63,7 @@ class ParamSpec:
 
 _positive = Valid("> 0", lambda value: value > 0)
 _non_negative = Valid(">= 0", lambda value: value >= 0)
+_share = Valid("in (0, 1]", lambda value: 0 < value <= 1)
 _focal_lengths = Valid("[fx, fy, cx, cy] with fx, fy > 0", lambda value: value[0] > 0 < value[1])
 _distortion = Valid(f"{', '.join(map(str, DISTORTION_LENGTHS[:-1]))} or {DISTORTION_LENGTHS[-1]} "
                     "coefficients", lambda value: len(value) in DISTORTION_LENGTHS)
@@ -137,8 +138,12 @@ SCHEMA: tuple[ParamSpec, ...] = (
     # range errors (module filter.range_errors; sequential mode): learned online per anchor
     ParamSpec("range_errors.bias", str, "common", "range bias states: one common to all anchors "
               "(the tag's delay), one per_anchor, or none", _one_of(RANGE_BIASES)),
-    ParamSpec("range_errors.bias_sigma", float, 0.05, "prior standard deviation of a range bias "
-              "state, m (0: no bias states)", _non_negative, unit="m"),
+    ParamSpec("range_errors.bias_sigma", float, 0.5, "prior standard deviation of a range bias "
+              "state, m (0: no bias states): antenna delays and excess paths that last (a wall, "
+              "a car body) together", _non_negative, unit="m"),
+    ParamSpec("range_errors.bias_gain", float, 0.2, "share of its Kalman gain a range update "
+              "gives the bias states (a partial update: 1 the full one; the covariance is exact "
+              "for the gain used, module filter.range_errors)", _share),
     ParamSpec("range_errors.bias_walk", float, 0.0, "random-walk drift of a range bias, "
               "m/sqrt(s) (0: a constant bias)", _non_negative, unit="m/√s"),
     ParamSpec("range_errors.correlated_sigma", float, 0.18, "stationary standard deviation of "
@@ -332,6 +337,7 @@ class RangeErrorConfig:
     min_sigma: float
     whiteness_memory: float = 5.0
     whiteness_gain: float = 15.0
+    bias_gain: float = 0.2
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,9 @@ class ErrorStates:
     `common` to all anchors, one `per_anchor`, or `none`) and, with `correlated_sigma` > 0, the
     correlated errors: one state all anchors share and one of each anchor's own (module
     range_errors says how a range mixes them). `columns[anchor]` are the states its ranges
-    include, `kinds[anchor]` what each is (BIAS, SHARED, OWN).
+    include, `kinds[anchor]` what each is (BIAS, SHARED, OWN), `gain_share` the share of its gain
+    each state takes in a range update (`bias_gain` for the biases, 1 for the rest; module
+    range_errors says why).
     With `lever_sigma` > 0 (m, their prior sigma) the two lever-arm states of module lever_arm
     follow, which no range includes (`lever`: the first one's column)."""
 
@@ -74,6 +76,10 @@ class ErrorStates:
         self.columns = {anchor: np.array(cols, dtype=np.int64) for anchor, cols in columns.items()}
         self.kinds = {anchor: np.array(k, dtype=np.int64) for anchor, k in kinds.items()}
         self.shared_columns = np.array([*range(STATE_DIM), *correlated], dtype=np.int64)
+        self.gain_share = np.ones(STATE_DIM + len(states))  # what a range update may move
+        if self.bias != "none":
+            self.gain_share[[c for cols, k in zip(columns.values(), kinds.values())
+                             for c, kind in zip(cols, k) if kind == BIAS]] = config.bias_gain
         table = np.array(states, dtype=float).reshape(-1, 3)
         self.decay, self.noise, self.prior_variance = (np.ascontiguousarray(table[:, k])
                                                        for k in range(3))

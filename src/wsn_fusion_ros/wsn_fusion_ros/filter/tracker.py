@@ -422,8 +422,8 @@ class TagTracker:
         self.x, self.P, accepted, innovation, hph = _range_step(
             self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.errors.decay,
             self.errors.noise, self.anchor_rows, self.anchor_index[m.anchor_id],
-            self.errors.columns[m.anchor_id], self.errors.kinds[m.anchor_id], distance, variance,
-            cfg.tag_height, gate, self.huber_k)
+            self.errors.columns[m.anchor_id], self.errors.kinds[m.anchor_id],
+            self.errors.gain_share, distance, variance, cfg.tag_height, gate, self.huber_k)
         self.stamp = m.stamp
         if not accepted:
             self.counts["rejected_ranges.gated"] += 1
@@ -583,12 +583,13 @@ def _usable_boxes(problems, offered, twin_problems, twin_distances, gate):  # pr
 
 @njit(cache=True)
 def _range_step(x, P, dt, q, error_decay, error_noise, anchors, anchor_index, error_columns,
-                error_kinds, distance, variance, tag_height, gate, huber_k):  # pragma: no cover
+                error_kinds, gain_share, distance, variance, tag_height, gate,
+                huber_k):  # pragma: no cover
     """Sequential mode for one range to anchor `anchor_index` (a row of `anchors`), compiled as
     one kernel: predict to its stamp (Eq. 7), linearise the range model there (Eq. 12-13, plus
     the anchor's error states at `error_columns`, of `error_kinds`, weighted as
-    range_errors.error_weights), gated scalar update; (x, P, accepted, innovation, h P h^T
-    before it).
+    range_errors.error_weights), gated scalar update, each state taking `gain_share` of its gain
+    (ErrorStates.gain_share); (x, P, accepted, innovation, h P h^T before it).
 
     A range longer than predicted by e > `huber_k` innovation sigmas (an excess path: multipath
     only ever lengthens a range) gets the Huber weight k / e: its variance is scaled by e / k,
@@ -610,7 +611,7 @@ def _range_step(x, P, dt, q, error_decay, error_noise, anchors, anchor_index, er
         return x, P, False, residual, hph
     if huber_k > 0.0 and residual > huber_k * np.sqrt(s):
         variance *= residual / (huber_k * np.sqrt(s))
-    x, P, accepted = ekf.joseph_scalar(x, P, residual, h, variance, 0.0)
+    x, P, accepted = ekf.joseph_scalar(x, P, residual, h, variance, 0.0, gain_share)
     return x, P, accepted, residual, hph
 
 
@@ -646,8 +647,8 @@ def compile_kernels() -> None:
     for twin in (NO_TWIN, (np.zeros(1, dtype=np.int64), np.ones(1))):
         _usable_boxes(np.zeros(1, dtype=np.int64), np.ones(1, dtype=bool), *twin, 1.0)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
-    _range_step(x, P, 0.1, 0.1, none, none, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, 1.0, 1.0,
-                1.0, 0.0, 0.0)
+    _range_step(x, P, 0.1, 0.1, none, none, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS,
+                np.ones(motion.STATE_DIM), 1.0, 1.0, 1.0, 0.0, 0.0)
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
                    1.0, *NO_CAMERA_ROWS)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
