@@ -26,15 +26,20 @@ def matrix(include_lias: bool) -> None:
 
 def corridor_seeds(seeds: int) -> None:
     print("\n`corridor` seeds against a filter given each link's true bias (its ranges less the "
-          "bias, bias states off):\n\n| seed | default RMSE_2d [m] | NEES | true-bias RMSE_2d [m] "
-          "| NEES | default / true-bias | rejected ranges |\n|---|---|---|---|---|---|---|")
+          "bias, bias states off), and one given only their mean (the part a common bias state "
+          "can learn; the links' differences, +-0.03 m, trade against the bearing from a 2 m "
+          "cluster):\n\n| seed | default RMSE_2d [m] | NEES | true-bias RMSE_2d [m] | NEES | "
+          "default / true-bias | true mean bias RMSE_2d [m] | default / true mean bias | "
+          "rejected ranges |\n|---|---|---|---|---|---|---|---|---|")
     for seed in range(1, seeds + 1):
         flat, run = simulated("corridor", seed)
         default = wsn_only(flat, run_data(run))
-        given = wsn_only(flat, run_data(run, true_bias=True), {"range_errors.bias": "none"})
+        given, common = (wsn_only(flat, run_data(run, true_bias=which),
+                                  {"range_errors.bias": "none"}) for which in ("link", "common"))
         print(f"| {seed} | {default['rmse_2d']:.3f} | {default['nees_mean']:.2f} | "
               f"{given['rmse_2d']:.3f} | {given['nees_mean']:.2f} | "
-              f"{default['rmse_2d'] / given['rmse_2d']:.3f} | {_rejected(default['rejected'])} |",
+              f"{default['rmse_2d'] / given['rmse_2d']:.3f} | {common['rmse_2d']:.3f} | "
+              f"{default['rmse_2d'] / common['rmse_2d']:.3f} | {_rejected(default['rejected'])} |",
               flush=True)
 
 

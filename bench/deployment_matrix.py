@@ -47,11 +47,16 @@ def simulated(name: str, seed: int) -> tuple[dict, SimulatedRun]:
     return flat, simulate(scenario)
 
 
-def run_data(run: SimulatedRun, true_bias: bool = False) -> BagData:
-    """A simulated run as evaluate reads it from a bag; with `true_bias` each range less its
-    link's true bias (a filter given the truth)."""
-    ranges = {tag: [dataclasses.replace(m, distance=m.distance - run.range_biases[tag][m.anchor_id])
-                    for m in ms] if true_bias else list(ms) for tag, ms in run.ranges.items()}
+def run_data(run: SimulatedRun, true_bias: str = "") -> BagData:
+    """A simulated run as evaluate reads it from a bag; with `true_bias` "link" each range less
+    its link's true bias, with "common" less the mean of its tag's link biases (a filter given
+    the truth, or only the part a common bias state can learn)."""
+    def bias(tag: str, anchor: str) -> float:
+        biases = run.range_biases[tag]
+        return {"": 0.0, "link": biases[anchor],
+                "common": sum(biases.values()) / len(biases)}[true_bias]
+    ranges = {tag: [dataclasses.replace(m, distance=m.distance - bias(tag, m.anchor_id))
+                    for m in ms] for tag, ms in run.ranges.items()}
     truth = {tag: [(t, x, y) for t, x, y, _ in rows] for tag, rows in run.truth.items()}
     return BagData(ranges=ranges, truth=truth)
 

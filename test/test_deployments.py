@@ -48,7 +48,7 @@ def test_the_corridor_tag_50_m_from_a_2_m_cluster_is_tracked_honestly():
     far = max(np.hypot(x - 1.0, y - 0.9) for _, x, y, _ in run.truth["tag_1"])
     assert far > 50.0
     assert default["rmse_2d"] < 2.0 and default["nees_mean"] <= 4.0
-    given = wsn_only(flat, run_data(run, true_bias=True), {"range_errors.bias": "none"})
+    given = wsn_only(flat, run_data(run, true_bias="link"), {"range_errors.bias": "none"})
     assert default["rmse_2d"] <= 1.05 * given["rmse_2d"]
 
 
