@@ -2,7 +2,7 @@
 person from another, frame to frame and across 1-3 s gaps, and what does a box cost?
 
 Each ground-truth box of the 71 frames gets `people_detector.appearance.describe`; every pair of
-boxes the given number of frames apart is scored by `appearance.similarity`; the ROC AUC is the
+boxes the given number of frames apart is scored by `descriptor.similarity`; the ROC AUC is the
 probability that a same-person pair scores above a different-people pair. Cost: the wall time of
 `describe` per box, least of 5 passes, against `cv2.cvtColor` of the same crops (the baseline,
 measured in the same run). Skips (prints a note) when ../shared/data is absent.
@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from people_detector import appearance
+from people_detector import appearance, descriptor
 from people_detector.evaluation import appearance_pairs, read_mot_identities, roc_auc
 from people_detector.video import VideoReader
 
@@ -53,13 +53,13 @@ def main() -> int:
                    for k, found in people.items()}
     lines = [TITLE, "", "`python bench/bench_appearance.py`. The 359 ground-truth boxes of the 71 "
              f"frames (8 people, {FPS} fps, much occlusion), each described by colour histograms "
-             f"of its upper and lower body ({appearance.LENGTH} floats); every pair of boxes the "
+             f"of its upper and lower body ({descriptor.LENGTH} floats); every pair of boxes the "
              "gap apart is scored by their mean Bhattacharyya coefficient. AUC: the probability "
              "that a same-person pair scores above a pair of two people (0.5: chance).", "",
              "| pairs | same person | other people | ROC AUC | median similarity same / other |",
              "|---|---|---|---|---|"]
     for name, low, high in GAPS:
-        same, other = appearance_pairs(descriptors, low, high, appearance.similarity)
+        same, other = appearance_pairs(descriptors, low, high, descriptor.similarity)
         lines.append(f"| {name} | {len(same)} | {len(other)} | **{roc_auc(same, other):.3f}** | "
                      f"{np.median(same):.2f} / {np.median(other):.2f} |")
     cost, baseline = per_box_ms(frames, people)

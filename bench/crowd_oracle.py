@@ -25,7 +25,7 @@ def oracle_ratio(seed: int, overrides: dict) -> tuple[float, float, int]:
     identity = read_identity(bag.with_suffix(".identity.csv"))
     tag = config.tag_ids[0]
     data.frames = [(stamp, [b for b in boxes if identity.get((stamp, frame, b.u, b.v)) == tag],
-                    frame) for stamp, boxes, frame in data.frames]
+                    frame, None) for stamp, boxes, frame, _ in data.frames]
     series, _ = run_fusion(config, camera_models(config, data.camera_infos), data)
     fused, wsn = (metrics(series[tag][f], data.truth[tag])["rmse_2d"] for f in ("fused", "wsn"))
     return fused, wsn, sum(e.box is not None for e in series[tag]["fused"])

@@ -10,7 +10,7 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
-from people_detector import appearance, detections
+from people_detector import appearance, descriptor, detections
 from people_detector.detections import Box
 from people_detector.evaluation import appearance_pairs, read_mot_identities, roc_auc
 
@@ -31,30 +31,30 @@ RED, BLUE, DARK = (40, 40, 200), (200, 60, 30), (40, 30, 30)
 
 def test_each_part_is_a_unit_vector_whose_dot_is_the_bhattacharyya_coefficient():
     d = appearance.describe(person(RED, DARK), BOX)
-    assert d.shape == (appearance.LENGTH,) and d.dtype == np.float32
-    parts = d.reshape(len(appearance.PARTS), -1)
+    assert d.shape == (descriptor.LENGTH,) and d.dtype == np.float32
+    parts = d.reshape(len(descriptor.PARTS), -1)
     assert np.allclose((parts ** 2).sum(axis=1), 1.0, atol=1e-5)
-    assert appearance.similarity(d, d) == pytest.approx(1.0, abs=1e-5)
+    assert descriptor.similarity(d, d) == pytest.approx(1.0, abs=1e-5)
 
 
 def test_the_same_clothes_under_other_light_match_other_clothes_do_not():
     reference = appearance.describe(person(RED, BLUE), BOX)
     darker = (person(RED, BLUE).astype(float) * 0.7).astype(np.uint8)
-    assert appearance.similarity(reference, appearance.describe(darker, BOX)) > 0.9
-    assert appearance.similarity(reference, appearance.describe(person(BLUE, RED), BOX)) < 0.3
-    assert appearance.similarity(reference, appearance.describe(person(RED, DARK), BOX)) == \
+    assert descriptor.similarity(reference, appearance.describe(darker, BOX)) > 0.9
+    assert descriptor.similarity(reference, appearance.describe(person(BLUE, RED), BOX)) < 0.3
+    assert descriptor.similarity(reference, appearance.describe(person(RED, DARK), BOX)) == \
         pytest.approx(0.5, abs=0.1)  # the shirt agrees, the trousers do not
 
 
 def test_a_box_off_the_frame_matches_nothing():
     off = appearance.describe(person(RED, BLUE), Box(500, 500, 40, 160))
     assert not off.any()
-    assert appearance.describe_all(person(RED, BLUE), []).shape == (0, appearance.LENGTH)
+    assert appearance.describe_all(person(RED, BLUE), []).shape == (0, descriptor.LENGTH)
 
 
 def test_the_cloud_carries_descriptors_that_old_decoders_skip():
     boxes = [Box(320.5, 240.25, 60.0, 150.0, 0.75), Box(10, 20, 5, 8, 0.125)]
-    descriptors = np.arange(2 * appearance.LENGTH, dtype=np.float32).reshape(2, -1)
+    descriptors = np.arange(2 * descriptor.LENGTH, dtype=np.float32).reshape(2, -1)
     cloud = detections.encode(boxes, Header(frame_id="cam"), detections.rclpy_types(), descriptors)
     back = deserialize_message(serialize_message(cloud), PointCloud2)
     assert detections.decode(back) == boxes
@@ -71,9 +71,9 @@ def test_the_cloud_carries_descriptors_that_old_decoders_skip():
 
 
 def test_a_descriptor_field_that_does_not_fit_is_a_format_error():
-    descriptors = np.zeros((1, appearance.LENGTH), np.float32)
+    descriptors = np.zeros((1, descriptor.LENGTH), np.float32)
     cloud = detections.encode([Box(1, 2, 3, 4)], Header(), detections.rclpy_types(), descriptors)
-    cloud.fields[-1].count = appearance.LENGTH + 1
+    cloud.fields[-1].count = descriptor.LENGTH + 1
     with pytest.raises(detections.DetectionsFormatError, match="appearance"):
         detections.decode_appearance(cloud)
 
@@ -90,6 +90,6 @@ def test_tud_campus_people_are_told_apart_across_a_second():
     frames = {k: cv2.imread(str(FIXTURES / f"{k:06d}.jpg")) for k in (1, 24, 71)}
     descriptors = {k: {i: appearance.describe(frame, box) for i, box in people[k].items()}
                    for k, frame in frames.items()}
-    same, other = appearance_pairs(descriptors, 23, 70, appearance.similarity)
+    same, other = appearance_pairs(descriptors, 23, 70, descriptor.similarity)
     assert len(same) >= 10 and len(other) >= 30
     assert roc_auc(same, other) > 0.7

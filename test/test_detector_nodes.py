@@ -16,7 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from std_msgs.msg import Header
 
-from people_detector import appearance, detections, evaluation, imaging, ssd
+from people_detector import descriptor, detections, evaluation, imaging, ssd
 from people_detector.detector_node import PeopleDetectorNode
 from people_detector.params import ParameterError
 from people_detector.video_source_node import VideoSourceNode
@@ -95,8 +95,8 @@ def test_image_in_detections_out_with_the_image_stamp(ros):
     assert cloud.header.frame_id == "camera_optical"
     assert len(detections.decode(cloud)) >= 3 and detector.processed == 1
     descriptors = detections.decode_appearance(cloud)
-    assert descriptors.shape == (len(detections.decode(cloud)), appearance.LENGTH)
-    assert np.allclose((descriptors ** 2).sum(axis=1), len(appearance.PARTS), atol=1e-4)
+    assert descriptors.shape == (len(detections.decode(cloud)), descriptor.LENGTH)
+    assert np.allclose((descriptors ** 2).sum(axis=1), len(descriptor.PARTS), atol=1e-4)
 
 
 @pytest.mark.parametrize("backend, found", [("ssd", 5), ("hog", 3)])

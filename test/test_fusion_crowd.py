@@ -497,3 +497,49 @@ def test_two_people_swapping_sides_the_track_does_not_follow_the_untagged_one():
         for seed in range(1, 6):
             to_tagged, to_other, wsn = _swap_walk(settings, seed)
             assert to_tagged < to_other and to_tagged <= 1.2 * wsn + 0.05
+
+
+def _look(bin_index: int, rng: np.random.Generator) -> np.ndarray:
+    """A descriptor mostly of one colour bin per body part, with a little noise."""
+    from people_detector.descriptor import LENGTH, PART_LENGTH, PARTS
+    histogram = rng.uniform(0.0, 0.02, size=(len(PARTS), PART_LENGTH))
+    histogram[:, bin_index] += 1.0
+    return np.sqrt(histogram / histogram.sum(axis=1, keepdims=True)).reshape(LENGTH)
+
+
+def _crossing(with_looks: bool) -> tuple[TrackBinding, list[tuple[float, int | None, str]]]:
+    """The tagged person walks right, another (who looks different) walks left in front of
+    them; the tagged one is hidden for 2 s (t 3-5 s) as the other passes. The radio picks, among
+    the boxes the binding allows, the one nearest where the tag is (within 50 px). Returns the
+    binding and, per frame, (time, bound track, whose box that track has now)."""
+    rng = np.random.default_rng(3)
+    tracker, binding = BoxTracker(max_gap_s=1.0), TrackBinding(confirm_frames=3,
+                                                               release_misses=3)
+    bound = []
+    for k in range(80):
+        t = 0.1 * k
+        people = {"tagged": Box(100.0 + 40.0 * t, 200.0, 40.0, 100.0),
+                  "other": Box(420.0 - 40.0 * t, 205.0, 40.0, 100.0)}
+        if 3.0 <= t < 5.0:
+            del people["tagged"]
+        names, boxes = list(people), list(people.values())
+        looks = np.array([_look(0 if n == "tagged" else 5, rng) for n in names])
+        tracks = tracker.update(10.0 + t, boxes, looks if with_looks else None)
+        allowed = binding.allowed(tracks)
+        tag_u = 100.0 + 40.0 * t
+        near = [(abs(b.u - tag_u), i) for i, b in enumerate(boxes) if allowed[i]
+                and abs(b.u - tag_u) < 50.0]
+        chosen = tracks.ids[min(near)[1]] if near else None
+        binding.observe(tracks, chosen, 0.5)
+        owner = dict(zip(tracks.ids, names))
+        bound.append((t, binding.track, owner.get(binding.track)))
+    return binding, bound
+
+
+def test_a_tagged_person_hidden_behind_another_is_bound_again_by_how_they_look():
+    binding, bound = _crossing(with_looks=True)
+    assert all(who in (None, "tagged") for _, _, who in bound)  # the other is never bound
+    assert all(who == "tagged" for t, _, who in bound if t >= 5.25)  # back within 3 frames
+    assert binding.counts["rejected_detections.unlike_lost_track"] > 0
+    _, blind = _crossing(with_looks=False)  # boxes alone: the other person's track is bound
+    assert any(who == "other" for _, _, who in blind)

@@ -38,7 +38,7 @@ def _feed(live, events, jitter, rng):
 
 def _events(data):
     return sorted([(m.stamp, "range", m) for m in data.ranges["tag_1"]]
-                  + [(s, "frame", (b, f)) for s, b, f in data.frames], key=lambda e: (e[0], e[1] != "range"))
+                  + [(s, "frame", (b, f)) for s, b, f, _ in data.frames], key=lambda e: (e[0], e[1] != "range"))
 
 
 def test_reorder_window_restores_stamp_order_and_matches_offline(setup):
@@ -202,8 +202,8 @@ def test_boxes_that_are_no_boxes_are_counted_and_the_other_boxes_still_used():
            Box(100.0, 100.0, -5.0, -10.0), Box(math.inf, 100.0, 20.0, 50.0),
            Box(100.0, 100.0, 20.0, math.nan), Box(100.0, 100.0, 20.0, 50.0, math.nan)]
     assert not any(box.valid for box in bad) and Box(100.0, 100.0, 20.0, 50.0).valid
-    data.frames = [(stamp, [*boxes, bad[k % len(bad)]], frame)
-                   for k, (stamp, boxes, frame) in enumerate(data.frames)]
+    data.frames = [(stamp, [*boxes, bad[k % len(bad)]], frame, look)
+                   for k, (stamp, boxes, frame, look) in enumerate(data.frames)]
     series, counts = run_fusion(config, cameras, data)
     assert counts["live"]["rejected_detections.invalid_box"] == len(data.frames)
     fused = [[e.x.tolist() for e in run[config.tag_ids[0]]["fused"]] for run in (series, clean)]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from people_detector import detections
-from people_detector.appearance import LENGTH, PARTS, similarity
+from people_detector.descriptor import LENGTH, PARTS, similarity
 from people_detector.evaluation import appearance_pairs, roc_auc
 from wsn_fusion_ros.bag import bagio
 from wsn_fusion_ros.sim.appearance import AppearanceModel, descriptors

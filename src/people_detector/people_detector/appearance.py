@@ -14,14 +14,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from .descriptor import HUE_BINS, LENGTH, PART_LENGTH, PARTS, SATURATION_BINS, VALUE_BINS
 from .detections import Box
 
-PARTS = ((0.15, 0.5), (0.5, 0.9))  # fractions of the box height: upper and lower body
 CENTRE_WIDTH = 0.6  # fraction of the box width kept, centred
-HUE_BINS, SATURATION_BINS, VALUE_BINS = 8, 3, 8
 CHROMA_MIN = 40  # of 255: below it in saturation or value, hue is noise
-PART_LENGTH = HUE_BINS * SATURATION_BINS + VALUE_BINS
-LENGTH = PART_LENGTH * len(PARTS)
 
 
 def describe(frame: np.ndarray, box: Box) -> np.ndarray:
@@ -36,11 +33,6 @@ def describe(frame: np.ndarray, box: Box) -> np.ndarray:
 def describe_all(frame: np.ndarray, boxes: list[Box]) -> np.ndarray:
     """The descriptors (n, LENGTH) of a frame's boxes."""
     return np.array([describe(frame, box) for box in boxes], np.float32).reshape(-1, LENGTH)
-
-
-def similarity(a: np.ndarray, b: np.ndarray) -> float:
-    """Mean Bhattacharyya coefficient of two descriptors' parts, in [0, 1]."""
-    return float(np.dot(a, b)) / len(PARTS)
 
 
 def _crop(frame: np.ndarray, box: Box, top: float, bottom: float) -> np.ndarray:

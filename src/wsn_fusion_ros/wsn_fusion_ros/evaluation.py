@@ -14,7 +14,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from people_detector.detections import Box, DetectionsFormatError, decode
+from people_detector.detections import Box, DetectionsFormatError, decode, decode_appearance
 
 from .bag import bagio
 from .filter.camera import CameraModel, camera_info_problem
@@ -40,7 +40,8 @@ class BagData:
     """What the evaluation needs from a bag, decoded."""
 
     ranges: dict[str, list[RangeMeasurement]] = field(default_factory=dict)
-    frames: list[tuple[float, list[Box], str]] = field(default_factory=list)
+    # (stamp, boxes, camera frame id, their appearance descriptors or None)
+    frames: list[tuple[float, list[Box], str, np.ndarray | None]] = field(default_factory=list)
     camera_infos: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
     truth: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
     malformed_detections: int = 0
@@ -99,7 +100,7 @@ def range_from_msg(msg: Any) -> RangeMeasurement:
 def _add_frame(data: BagData, cloud: Any) -> bool:
     try:
         data.frames.append((bagio.stamp_seconds(cloud.header), decode(cloud),
-                            cloud.header.frame_id))
+                            cloud.header.frame_id, decode_appearance(cloud)))
         return True
     except DetectionsFormatError:
         data.malformed_detections += 1
@@ -120,13 +121,13 @@ def run_fusion(config: FusionConfig, cameras: dict[str, CameraModel], data: BagD
     fusion = LiveFusion(config, cameras, reorder_window=0.0, time_jump=math.inf)
     events = [(m.stamp, 0, tag, m, _log_time(data.range_log_times.get(tag, []), i, m.stamp))
               for tag, ranges in data.ranges.items() for i, m in enumerate(ranges)]
-    events += [(stamp, 1, frame_id, boxes, _log_time(data.frame_log_times, i, stamp))
-               for i, (stamp, boxes, frame_id) in enumerate(data.frames)]
+    events += [(stamp, 1, frame_id, (boxes, look), _log_time(data.frame_log_times, i, stamp))
+               for i, (stamp, boxes, frame_id, look) in enumerate(data.frames)]
     events.sort(key=lambda e: (e[0], e[1]))
     series = {tag: {"wsn": [], "fused": []} for tag in config.tag_ids}
     for stamp, kind, tag, payload, clock in events:
         outputs = (fusion.add_range(tag, payload, stamp, clock) if kind == 0
-                   else fusion.add_detections(stamp, payload, stamp, tag, clock))
+                   else fusion.add_detections(stamp, payload[0], stamp, tag, clock, payload[1]))
         for output in outputs:
             series[output.tag_id][output.filter].append(output.estimate)
     if transitions is not None and fusion.registration:

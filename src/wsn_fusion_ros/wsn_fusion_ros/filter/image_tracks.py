@@ -24,6 +24,7 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from people_detector.descriptor import blend, similarities, similarity
 from people_detector.detections import Box
 
 MAX_SHIFT = 0.4  # a box continues a track whose predicted centre is this near, in box heights
@@ -32,6 +33,10 @@ VELOCITY_GAIN = 0.3  # exponential smoothing of a track's centre velocity (box j
 SHAPE_CHANGE = 1.3  # a box this much wider or taller, or narrower or shorter, than its track's
 # last one is another person joining or leaving it (a merged box), not a link
 SWAP_MARGIN = 0.2  # a link is doubtful when another is within this (box heights) of as cheap
+LOOK_WEIGHT = 1.0  # box heights of link cost per unit of appearance dissimilarity (1 - similarity)
+LOOK_MEMORY = 0.3  # weight of a box's descriptor in its track's running appearance template
+UNLIKE_SIMILARITY = 0.7  # a track less like the tag's lost one than this is somebody else
+LOST_LOOK_S = 5.0  # how long a lost track's look is remembered (people change how they look)
 
 
 @dataclass(frozen=True)
@@ -43,6 +48,8 @@ class FrameTracks:
     ids: list[int]
     live: frozenset[int]
     met: dict[int, frozenset[int]] = field(default_factory=dict)
+    looks: dict[int, np.ndarray] = field(default_factory=dict)  # live tracks' appearance templates
+    stamp: float = 0.0  # of the frame, s
 
     @cached_property
     def _started_where(self) -> dict[int, list[int]]:
@@ -73,6 +80,7 @@ class _Track:
     box: Box
     stamp: float
     velocity: tuple[float, float] = (0.0, 0.0)  # box centre, pixels per second
+    look: np.ndarray | None = None  # running appearance template (descriptor module)
 
 
 def shifts(tracks: Sequence[_Track], stamp: float, boxes: Sequence[Box]) -> np.ndarray:
@@ -83,6 +91,17 @@ def shifts(tracks: Sequence[_Track], stamp: float, boxes: Sequence[Box]) -> np.n
                            t.box.v + t.velocity[1] * (stamp - t.stamp), t.box.height)
                           for t in tracks]).reshape(-1, 3)
     return _centre_shifts(predicted, _centres(boxes))
+
+
+def look_costs(tracks: Sequence[_Track], appearance: np.ndarray | None) -> np.ndarray:
+    """What appearance adds to each link's cost (tracks x boxes): LOOK_WEIGHT x (1 - similarity
+    of the track's template and the box's descriptor); 0 where either has none."""
+    cost = np.zeros((len(tracks), 0 if appearance is None else len(appearance)))
+    known = [k for k, t in enumerate(tracks) if t.look is not None]
+    if appearance is not None and known:
+        templates = np.array([tracks[k].look for k in known])
+        cost[known] = LOOK_WEIGHT * (1.0 - similarities(templates, appearance))
+    return cost
 
 
 def doubtful_links(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
@@ -144,44 +163,54 @@ class BoxTracker:
         self.tracks: dict[int, _Track] = {}
         self._next_id = 1
 
-    def update(self, stamp: float, boxes: Sequence[Box]) -> FrameTracks:
-        """Link one frame's boxes to the tracks (new ones for the rest)."""
+    def update(self, stamp: float, boxes: Sequence[Box], appearance: np.ndarray | None = None
+               ) -> FrameTracks:
+        """Link one frame's boxes to the tracks (new ones for the rest); with the boxes'
+        `appearance` descriptors (boxes x LENGTH) a link costs its centre shift plus how unlike
+        the box looks to its track (look_costs), so where people meet the one who looks like a
+        track continues it instead of the track breaking."""
         self.tracks = {k: t for k, t in self.tracks.items() if stamp - t.stamp <= self.max_gap_s}
         live = list(self.tracks.values())
         cost = shifts(live, stamp, boxes)
         cost[cost > MAX_SHIFT] = np.inf
+        if appearance is not None:
+            cost = cost + look_costs(live, appearance)
         rows, columns = linear_sum_assignment(np.minimum(cost, 1e6))
         linked = np.isfinite(cost[rows, columns])
         rows, columns = rows[linked], columns[linked]
         doubtful = doubtful_links(cost, rows, columns) | _reshaped(
             [live[row].box for row in rows], [boxes[column] for column in columns])
         ids = np.zeros(len(boxes), dtype=int)
+        looks = [None] * len(boxes) if appearance is None else list(appearance)
         for row, column in zip(rows[~doubtful], columns[~doubtful]):
             ids[column] = live[row].track_id
-            self._continue(live[row], stamp, boxes[column])
+            self._continue(live[row], stamp, boxes[column], looks[column])
         near_doubtful = np.isfinite(cost[:, columns[doubtful]])
         broken = near_doubtful.any(axis=1)
         broken[rows[~doubtful]] = False
         for row in np.flatnonzero(broken):  # every track a doubtful box could continue: no
             del self.tracks[live[row].track_id]  # stale copy lingers to spoil the next frames
         for column in np.flatnonzero(ids == 0):
-            ids[column] = self._start(stamp, boxes[column])
+            ids[column] = self._start(stamp, boxes[column], looks[column])
         met = {int(ids[column]): _seen_together([live[row] for row in np.flatnonzero(near)])
                for column, near in zip(columns[doubtful], near_doubtful.T & broken)}
         return FrameTracks([int(k) for k in ids], frozenset(self.tracks),
-                           {k: v for k, v in met.items() if len(v) > 1})
+                           {k: v for k, v in met.items() if len(v) > 1},
+                           {k: t.look for k, t in self.tracks.items() if t.look is not None}, stamp)
 
-    def _continue(self, track: _Track, stamp: float, box: Box) -> None:
+    def _continue(self, track: _Track, stamp: float, box: Box, look: np.ndarray | None) -> None:
         dt = stamp - track.stamp
         if dt > 0.0:
             measured = ((box.u - track.box.u) / dt, (box.v - track.box.v) / dt)
             track.velocity = tuple(old + VELOCITY_GAIN * (new - old)
                                    for old, new in zip(track.velocity, measured))
         track.box, track.stamp = box, stamp
+        if look is not None:
+            track.look = look if track.look is None else blend(track.look, look, LOOK_MEMORY)
 
-    def _start(self, stamp: float, box: Box) -> int:
+    def _start(self, stamp: float, box: Box, look: np.ndarray | None) -> int:
         track_id, self._next_id = self._next_id, self._next_id + 1
-        self.tracks[track_id] = _Track(track_id, box, stamp)
+        self.tracks[track_id] = _Track(track_id, box, stamp, look=look)
         return track_id
 
     def reset(self) -> None:
@@ -198,9 +227,13 @@ class TrackBinding:
     `evidence_limit` (0: any box that passed the gates): a person hiding the tag, or walking
     off with its track, sits off the radio's estimate frame after frame. While none is bound, a
     track that was the tag's best box `unbound_frames` times in a row is used where its distance
-    is within `unbound_limit` (0: no update before the binding). `counts` (shared with
-    the tag's filter, for diagnostics) counts bindings, releases by the radio's evidence and by
-    the gates, and boxes refused as maybe hiding the tag."""
+    is within `unbound_limit` (0: no update before the binding). With appearance (the tracks'
+    looks, BoxTracker) a bound track that ended without a successor leaves its look behind for
+    LOST_LOOK_S: a track that looks unlike it (UNLIKE_SIMILARITY) is somebody else where the tag
+    was lost, and is neither bound nor used, so the binding waits for the tagged person to come
+    back. `counts` (shared with the tag's filter, for diagnostics) counts bindings, releases by
+    the radio's evidence and by the gates, and boxes refused as maybe hiding the tag or as
+    unlike the lost track."""
 
     def __init__(self, confirm_frames: int, release_misses: int, evidence_limit: float = 0.0,
                  unbound_limit: float = 0.0, counts: Counter[str] | None = None,
@@ -218,6 +251,9 @@ class TrackBinding:
         self._evidence: deque[float] = deque(maxlen=confirm_frames)
         self._contested: set[int] = set()
         self._last_chosen: int | None = None
+        self._look: np.ndarray | None = None  # the bound track's appearance template
+        self._lost_look: np.ndarray | None = None  # that of a bound track that ended unresolved
+        self._lost_at = -np.inf  # when it ended, s
 
     def allowed(self, tracks: FrameTracks) -> list[bool]:
         """Which boxes of a frame the tag may use: the bound track's; while unbound, any but the
@@ -249,8 +285,11 @@ class TrackBinding:
                 self.track = chosen  # the people are all in view: the radio tells which is whose
                 self.counts["camera_tracks.followed"] += 1
             else:
+                lost = self._look
                 self._release()
+                self._lost_look, self._lost_at = lost, tracks.stamp  # to know the person again
         if self.track is not None:
+            self._look = tracks.looks.get(self.track, self._look)
             if self.track not in tracks.ids:
                 return False
             elif chosen == self.track:
@@ -270,6 +309,11 @@ class TrackBinding:
         if chosen is None:
             self._start_streak(None)
             return False
+        resemblance = self._resemblance(tracks, chosen)
+        if resemblance is not None and resemblance < UNLIKE_SIMILARITY:
+            self.counts["rejected_detections.unlike_lost_track"] += 1
+            self._start_streak(None)  # someone else where the tag was lost: not theirs to bind
+            return False
         self._last_chosen = chosen
         if chosen != self._streak_track and self._streak_track not in tracks.met.get(chosen, ()):
             self._start_streak(chosen)
@@ -277,11 +321,20 @@ class TrackBinding:
         self._streak += 1
         self._evidence.append(radio_distance)
         if self._streak >= self.confirm_frames and self._agrees():
-            self.track, self._misses = chosen, 0
+            self.track, self._misses, self._lost_look = chosen, 0, None
             self.counts["camera_tracks.bound"] += 1
             return True
         return (self.unbound_limit > 0.0 and self._streak >= self.unbound_frames
                 and radio_distance <= self.unbound_limit)
+
+    def _resemblance(self, tracks: FrameTracks, chosen: int) -> float | None:
+        """How like the tag's lost track (ended within LOST_LOOK_S) `chosen` looks; None when
+        either look is unknown."""
+        if self._lost_look is not None and tracks.stamp - self._lost_at > LOST_LOOK_S:
+            self._lost_look = None
+        look = tracks.looks.get(chosen)
+        return None if self._lost_look is None or look is None else similarity(self._lost_look,
+                                                                               look)
 
     def _agrees(self) -> bool:
         return self.evidence_limit <= 0.0 or float(np.mean(self._evidence)) <= self.evidence_limit
@@ -291,7 +344,7 @@ class TrackBinding:
         self._evidence.clear()
 
     def _release(self) -> None:
-        self.track, self._misses = None, 0
+        self.track, self._misses, self._look, self._lost_look = None, 0, None, None
         self._start_streak(None)
 
     def reset(self) -> None:

@@ -30,6 +30,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from people_detector.descriptor import LENGTH
 from people_detector.detections import Box
 
 from .association import assign_detections
@@ -121,14 +122,24 @@ class LiveFusion:
         return self._add(m.stamp, RANGE, (tag_id, m), arrival, clock, f"tags/{tag_id}/ranges")
 
     def add_detections(self, stamp: float, boxes: Sequence[Box], arrival: float,
-                       frame_id: str, clock: float | None = None) -> list[Output]:
-        """Queue one processed frame of camera `frame_id`; returns what became ready to publish.
-        A box that is no box (NaN, empty or negative: a faulty or hostile publisher) is counted
-        and left out; the frame's other boxes are used."""
-        valid = [box for box in boxes if box.valid]
+                       frame_id: str, clock: float | None = None,
+                       appearance: np.ndarray | None = None) -> list[Output]:
+        """Queue one processed frame of camera `frame_id`, with its boxes' `appearance`
+        descriptors if it has them ((boxes, length), module people_detector.appearance); returns
+        what became ready to publish. A box that is no box (NaN, empty or negative: a faulty or
+        hostile publisher) is counted and left out; the frame's other boxes are used, and
+        descriptors that do not fit the boxes (another length, NaN) are dropped and counted."""
+        keep = [box.valid for box in boxes]
+        valid = [box for box, ok in zip(boxes, keep) if ok]
         if len(valid) < len(boxes):  # NaN would poison the image tracks and the gates
             self.counts["rejected_detections.invalid_box"] += len(boxes) - len(valid)
-        return self._add(stamp, DETECTIONS, (frame_id, valid), arrival, clock,
+        if appearance is not None:
+            if appearance.shape != (len(boxes), LENGTH) or not np.all(np.isfinite(appearance)):
+                self.counts["rejected_detections.invalid_appearance"] += 1
+                appearance = None
+            else:
+                appearance = appearance[np.array(keep, dtype=bool)]
+        return self._add(stamp, DETECTIONS, (frame_id, valid, appearance), arrival, clock,
                          f"{frame_id}/detections")
 
     def flush(self, now: float) -> list[Output]:
@@ -229,10 +240,10 @@ class LiveFusion:
                 if estimate is not None:
                     outputs.append(Output(tag_id, name, estimate))
             return outputs
-        frame_id, boxes = payload
+        frame_id, boxes, appearance = payload
         self.last_frame[frame_id] = stamp
         box_tracker = self.box_trackers.get(frame_id)
-        tracks = box_tracker.update(stamp, boxes) if box_tracker else None
+        tracks = box_tracker.update(stamp, boxes, appearance) if box_tracker else None
         if len(self.fused) > 1 and self.config.mode == "sequential":
             updates = assign_detections(self.fused, stamp, boxes, frame_id, tracks)
         else:

@@ -23,7 +23,7 @@ from typing import Sequence
 
 import numpy as np
 
-from people_detector.appearance import LENGTH, PART_LENGTH, PARTS
+from people_detector.descriptor import LENGTH, PART_LENGTH, PARTS
 from people_detector.detections import Box
 
 from .identity import people_in
