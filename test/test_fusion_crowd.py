@@ -165,6 +165,23 @@ def test_box_tracker_breaks_tracks_where_people_meet_instead_of_swapping_them():
     assert len(neighbour_ids) > 1  # the neighbour's track was broken where they met
 
 
+def test_people_who_look_different_keep_their_tracks_where_they_meet():
+    rng = np.random.default_rng(4)
+    looks = {"a": _look(0, rng), "b": _look(9, rng)}
+    kept = {}
+    for with_looks in (False, True):
+        tracker, ids = BoxTracker(max_gap_s=1.0), {"a": set(), "b": set()}
+        for k in range(20):
+            boxes = [Box(100.0 + 3.0 * k, 200.0, 20.0, 50.0), Box(157.0 - 3.0 * k, 200.0, 20.0, 50.0)]
+            appearance = np.array([looks["a"], looks["b"]]) if with_looks else None
+            a, b = tracker.update(0.1 * k, boxes, appearance).ids
+            ids["a"].add(a)
+            ids["b"].add(b)
+        assert not ids["a"] & ids["b"]  # never swapped
+        kept[with_looks] = len(ids["a"]) + len(ids["b"])
+    assert kept[True] == 2 < kept[False]  # by look, one track each; by position alone, broken
+
+
 def test_a_meeting_ends_every_track_it_involved_so_none_lingers_to_break_the_next_frames():
     """Two people pass: where one box could continue either track both end, and once apart each
     person's new track simply continues (the stale tracks kept breaking them, frame after frame,

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from people_detector.descriptor import LENGTH
 from people_detector.detections import Box
 from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
 from wsn_fusion_ros.filter.live import LiveFusion
@@ -272,3 +273,8 @@ def test_a_camera_frame_holds_back_only_the_tags_it_updated():
     assert range_of("tag_1", t - 0.02, "a") == []  # the frame moved tag_1 past it
     assert live.add_detections(t - 0.01, [box], t, "camera_optical") == []  # after a newer frame
     assert live.counts["dropped_late"] == 2
+    used = [live.add_detections(t + 0.1 * k, [box], t + 0.1 * k, "camera_optical", appearance=bad)
+            for k, bad in enumerate((np.zeros((2, LENGTH)), np.full((1, LENGTH), np.nan),
+                                     np.zeros((1, 3))), start=1)]
+    assert live.counts["rejected_detections.invalid_appearance"] == 3
+    assert all([o.tag_id for o in outputs] == ["tag_1"] for outputs in used)  # boxes still used

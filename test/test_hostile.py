@@ -74,6 +74,7 @@ def test_every_hostile_message_is_counted_by_reason(runs):
     assert ranges >= 0.9 * sent["ranges"]  # the last ones may be in flight at the end
     assert counts["rejected_detections.malformed"] > 0
     assert counts["rejected_detections.invalid_box"] > 0
+    assert counts["rejected_detections.invalid_appearance"] > 0  # the boxes used without looks
     assert counts["rejected_detections.stamp_future"] > 0
     assert counts["rejected_camera_info.non_finite"] > 0
     assert counts["rejected_camera_info.uncalibrated"] > 0
