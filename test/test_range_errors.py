@@ -112,7 +112,7 @@ def test_a_partial_update_moves_each_state_by_its_share_of_the_gain_with_an_exac
     share[[4, 6]] = 0.2, 0.0  # a bias learning slowly, one not at all (a consider state)
     K = share * (P @ h) / (h @ P @ h + r)
     I_KH = np.eye(n) - np.outer(K, h)
-    x_new, P_new, accepted = ekf.joseph_scalar(x, P, 0.4, h, r, 0.0, share)
+    x_new, P_new, accepted = ekf.joseph_scalar_shared(x, P, 0.4, h, r, 0.0, share)
     assert accepted and np.allclose(x_new, x + 0.4 * K)
     assert np.allclose(P_new, I_KH @ P @ I_KH.T + r * np.outer(K, K))
     assert x_new[6] == x[6] and P_new[6, 6] == pytest.approx(P[6, 6])

@@ -66,18 +66,23 @@ def update_scalar(
                                            np.ascontiguousarray(P, dtype=np.float64),
                                            float(innovation),
                                            np.ascontiguousarray(h, dtype=np.float64),
-                                           float(r), float(gate), np.ones(len(x)))
+                                           float(r), float(gate))
     return (x_new, P_new) if accepted else None
 
 
 @njit(cache=True)
-def joseph_scalar(x, P, innovation, h, r, gate, share):  # pragma: no cover  (compiled by numba)
+def joseph_scalar(x, P, innovation, h, r, gate):  # pragma: no cover  (compiled by numba)
     """The kernel of `update_scalar` for compiled callers: (x, P, accepted), the gate applied to
-    innovation^2 / s (Eq. 3-5 and the Joseph form of Eq. 6).
+    innovation^2 / s (Eq. 3-5 and the Joseph form of Eq. 6)."""
+    return joseph_scalar_shared(x, P, innovation, h, r, gate, np.ones(x.shape[0]))
 
-    Each state takes `share` (0-1, one per state) of its optimal gain: a partial update (Schmidt
-    1966 at share 0, a consider state; Brink 2017 between). The Joseph form is the covariance for
-    any gain, so the filter stays exact about what it did not learn; share 1 is the plain update.
+
+@njit(cache=True)
+def joseph_scalar_shared(x, P, innovation, h, r, gate, share):  # pragma: no cover  (numba)
+    """`joseph_scalar` with each state taking `share` (0-1, one per state) of its optimal gain:
+    a partial update (Schmidt 1966 at share 0, a consider state; Brink 2017 between). The Joseph
+    form is the covariance for any gain, so the filter stays exact about what it did not learn;
+    share 1 is the plain update.
 
     For one row h the Joseph form needs no matrix product: with M = (I - K h) P = P - K (P h)^T,
     (I - K h) P (I - K h)^T + r K K^T = M - (M h) K^T + r K K^T, O(n^2) for n states.

@@ -611,7 +611,7 @@ def _range_step(x, P, dt, q, error_decay, error_noise, anchors, anchor_index, er
         return x, P, False, residual, hph
     if huber_k > 0.0 and residual > huber_k * np.sqrt(s):
         variance *= residual / (huber_k * np.sqrt(s))
-    x, P, accepted = ekf.joseph_scalar(x, P, residual, h, variance, 0.0, gain_share)
+    x, P, accepted = ekf.joseph_scalar_shared(x, P, residual, h, variance, 0.0, gain_share)
     return x, P, accepted, residual, hph
 
 
