@@ -8,6 +8,7 @@ its prediction model: decay rate, noise and prior variance (motion.predict).
 """
 from __future__ import annotations
 
+import math
 from typing import Iterable
 
 import numpy as np
@@ -75,6 +76,9 @@ class ErrorStates:
             states += [(0.0, lever_arm.WALK, lever_sigma**2)] * 2
         self.columns = {anchor: np.array(cols, dtype=np.int64) for anchor, cols in columns.items()}
         self.kinds = {anchor: np.array(k, dtype=np.int64) for anchor, k in kinds.items()}
+        self.bias_column = {anchor: next(c for c, kind in zip(columns[anchor], kinds[anchor])
+                                         if kind == BIAS)
+                            for anchor in anchors} if self.bias != "none" else {}
         self.shared_columns = np.array([*range(STATE_DIM), *correlated], dtype=np.int64)
         self.gain_share = np.ones(STATE_DIM + len(states))  # what a range update may move
         if self.bias != "none":
@@ -109,8 +113,8 @@ class ErrorStates:
         without bias states; the same for all anchors with a common bias)."""
         if self.bias == "none":
             return 0.0, 0.0
-        column = self.columns[anchor][self.kinds[anchor] == BIAS][0]
-        return float(x[column]), float(np.sqrt(P[column, column]))
+        column = self.bias_column[anchor]
+        return float(x[column]), math.sqrt(P[column, column])
 
     def biases(self, x: np.ndarray, P: np.ndarray) -> dict[str, tuple[float, float]]:
         """{anchor: `bias_of` it} (empty without bias states)."""

@@ -33,6 +33,8 @@ c follows the priors: `correlated_sigma` and `correlated_time` are settings, not
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -105,16 +107,16 @@ class CorrelationLearner:
 
     def _scale(self, rho: float, spread: float) -> float:
         exponent = self.gain * (rho - 0.5 * self.gain * spread)
-        return float(min(max(np.exp(exponent), 1.0), self.limit))
+        return min(max(math.exp(min(exponent, 700.0)), 1.0), self.limit)
 
     def learn(self, anchor: str, stamp: float, innovation: float, variance: float) -> None:
         """Take in one applied range's innovation (m) and its variance (m^2, h P h^T + r)."""
-        z = innovation / np.sqrt(variance)
+        z = innovation / math.sqrt(variance)
         previous = self.previous.get(anchor)
         self.previous[anchor] = (stamp, z)
         elapsed = stamp - previous[0] if previous is not None else np.inf
         if self.memory and elapsed <= self.max_gap:
-            alpha = 1.0 - np.exp(-elapsed / self.memory)
+            alpha = 1.0 - math.exp(-elapsed / self.memory)
             rho = self.rho.get(anchor, 0.0)
             self.rho[anchor] = rho + alpha * (z * previous[1] - rho)
             self.spread[anchor] = (1.0 - alpha)**2 * self.spread.get(anchor, 0.0) + alpha**2
