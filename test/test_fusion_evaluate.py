@@ -162,3 +162,21 @@ def test_simulate_is_seeded_and_writes_the_contract_topics(tmp_path):
     params = yaml.safe_load((tmp_path / "a.yaml").read_text())
     assert set(params["fusion_node"]["ros__parameters"]["anchors"]) == {
         f"anchor_{i}" for i in range(1, 6)}
+
+
+def test_a_frame_whose_appearance_field_does_not_fit_keeps_its_boxes_offline():
+    from std_msgs.msg import Header
+
+    from people_detector import detections
+    from people_detector.descriptor import LENGTH
+    from wsn_fusion_ros.evaluation import BagData, _add_frame
+
+    box = detections.Box(100.0, 120.0, 20.0, 50.0)
+    cloud = detections.encode([box], Header(frame_id="camera_optical"), detections.rclpy_types(),
+                              np.zeros((1, LENGTH), np.float32))
+    cloud.fields[-1].count = LENGTH + 1  # longer than the point
+    data = BagData()
+    assert _add_frame(data, cloud)
+    assert data.frames[0][1] == [box] and data.frames[0][3] is None
+    assert data.counts["rejected_detections.invalid_appearance"] == 1
+    assert data.malformed_detections == 0

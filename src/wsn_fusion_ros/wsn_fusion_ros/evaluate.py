@@ -50,7 +50,7 @@ def evaluate(bag: Path, params_file: Path, output_dir: Path, mode: str | None = 
         "fused": _mean(per_tag, "fused"), "wsn": _mean(per_tag, "wsn"), "tags": per_tag}
     result["mode"] = config.mode
     result["fused_to_wsn_rmse_2d"] = _ratio(result["fused"]["rmse_2d"], result["wsn"]["rmse_2d"])
-    result["counts"] = _counts(sum(counts.values(), Counter()), data)
+    result["counts"] = _counts(sum(counts.values(), Counter()) + data.counts, data)
     result["range_errors"] = learned
     if cameras:
         result["wrong_assignment_fraction"] = wrong_assignment_fraction(

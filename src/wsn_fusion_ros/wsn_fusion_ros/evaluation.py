@@ -45,6 +45,7 @@ class BagData:
     camera_infos: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
     truth: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
     malformed_detections: int = 0
+    counts: Counter[str] = field(default_factory=Counter)  # what reading the bag set aside
     range_log_times: dict[str, list[float]] = field(default_factory=dict)  # s, per range
     frame_log_times: list[float] = field(default_factory=list)  # s, per frame
 
@@ -97,10 +98,21 @@ def range_from_msg(msg: Any) -> RangeMeasurement:
                             float(msg.max_range))
 
 
+def frame_appearance(cloud: Any, counts: Counter[str]) -> np.ndarray | None:
+    """A detections cloud's appearance descriptors (None without them). A field that does not
+    fit its points is counted (`rejected_detections.invalid_appearance`) and the boxes go on
+    without looks, in fusion_node and offline alike."""
+    try:
+        return decode_appearance(cloud)
+    except DetectionsFormatError:
+        counts["rejected_detections.invalid_appearance"] += 1
+        return None
+
+
 def _add_frame(data: BagData, cloud: Any) -> bool:
     try:
         data.frames.append((bagio.stamp_seconds(cloud.header), decode(cloud),
-                            cloud.header.frame_id, decode_appearance(cloud)))
+                            cloud.header.frame_id, frame_appearance(cloud, data.counts)))
         return True
     except DetectionsFormatError:
         data.malformed_detections += 1

@@ -25,13 +25,13 @@ from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, Range
 from visualization_msgs.msg import MarkerArray
 
-from people_detector.detections import DetectionsFormatError, decode, decode_appearance
+from people_detector.detections import DetectionsFormatError, decode
 from people_detector.imaging import ImageRejected, bgr_to_image_fields, draw_boxes, image_to_bgr
 
 from . import messages
 from .bag.bagio import stamp_seconds
 from .cli import params_file_problem, spin_until_stopped
-from .evaluation import camera_models, range_from_msg, ranges_topic
+from .evaluation import camera_models, frame_appearance, range_from_msg, ranges_topic
 from .filter.camera import camera_info_problem
 from .filter.live import LiveFusion, Output
 from .overlay import draw_tag
@@ -186,11 +186,7 @@ class FusionNode(Node):
         except DetectionsFormatError:
             self.counts["rejected_detections.malformed"] += 1
             return
-        try:
-            appearance = decode_appearance(msg)
-        except DetectionsFormatError:  # the boxes are fine: use them without their looks
-            self.counts["rejected_detections.invalid_appearance"] += 1
-            appearance = None
+        appearance = frame_appearance(msg, self.counts)
         self.last_detection, self.last_boxes[msg.header.frame_id] = time.monotonic(), boxes
         self._publish(self.fusion.add_detections(stamp_seconds(msg.header), boxes, time.monotonic(),
                                                  msg.header.frame_id, self._ros_time(), appearance))

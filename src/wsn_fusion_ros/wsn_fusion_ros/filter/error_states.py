@@ -82,8 +82,7 @@ class ErrorStates:
         self.shared_columns = np.array([*range(STATE_DIM), *correlated], dtype=np.int64)
         self.gain_share = np.ones(STATE_DIM + len(states))  # what a range update may move
         if self.bias != "none":
-            self.gain_share[[c for cols, k in zip(columns.values(), kinds.values())
-                             for c, kind in zip(cols, k) if kind == BIAS]] = config.bias_gain
+            self.gain_share[list(set(self.bias_column.values()))] = config.bias_gain
         table = np.array(states, dtype=float).reshape(-1, 3)
         self.decay, self.noise, self.prior_variance = (np.ascontiguousarray(table[:, k])
                                                        for k in range(3))

@@ -93,12 +93,13 @@ def shifts(tracks: Sequence[_Track], stamp: float, boxes: Sequence[Box]) -> np.n
     return _centre_shifts(predicted, _centres(boxes))
 
 
-def look_costs(tracks: Sequence[_Track], appearance: np.ndarray | None) -> np.ndarray:
-    """What appearance adds to each link's cost (tracks x boxes): LOOK_WEIGHT x (1 - similarity
-    of the track's template and the box's descriptor); 0 where either has none."""
-    cost = np.zeros((len(tracks), 0 if appearance is None else len(appearance)))
+def look_costs(tracks: Sequence[_Track], appearance: np.ndarray) -> np.ndarray:
+    """What the boxes' `appearance` descriptors add to each link's cost (tracks x boxes):
+    LOOK_WEIGHT x (1 - similarity of the track's template and the box's descriptor); 0 for a
+    track without a template."""
+    cost = np.zeros((len(tracks), len(appearance)))
     known = [k for k, t in enumerate(tracks) if t.look is not None]
-    if appearance is not None and known:
+    if known:
         templates = np.array([tracks[k].look for k in known])
         cost[known] = LOOK_WEIGHT * (1.0 - similarities(templates, appearance))
     return cost
