@@ -1,13 +1,12 @@
 """Faults survived, with real processes: the detector killed and restarted, the serial port
 vanishing and coming back, fusion_node restarted while data flows."""
-import json
 import time
 from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
 
-from fixtures.vehicle_listener import READY_LINE
+from fixtures.vehicle_listener import READY_LINE, listener_output
 from wsn_fusion_ros.bag.bag_play import PLAYING_LOG
 from wsn_fusion_ros.fusion_node import READY_LOG
 from wsn_fusion_ros.graph_demo import exe, play_args, private_ros_env, process, wait_for_output
@@ -61,7 +60,7 @@ def test_detector_killed_and_restarted_fusion_goes_on_and_the_camera_comes_back(
         wait_for_output(again, tmp_path / "detector2.log", "READY")
         assert player.wait(60) == 0
         ended = time.monotonic()  # the bag's last range: after it the output is predict-only
-    received = json.loads((tmp_path / "received.json").read_text())
+    received = listener_output(tmp_path)
     before, down = poses_between(received, 0, killed), poses_between(received, killed + 1.0, restarted)
     # up to the last range, not the shutdown's tail: on a loaded machine (CI) the processes took
     # seconds to stop, predict-only poses kept coming and sigma x grew to 15 m among them
@@ -94,7 +93,7 @@ def test_serial_port_vanishes_and_comes_back(tmp_path):
         again = stack.enter_context(process(emulator_args, env, tmp_path / "emulator2.log"))
         again.wait(30)
         time.sleep(0.5)
-    received = json.loads((tmp_path / "received.json").read_text())
+    received = listener_output(tmp_path)
     levels = [(t, level, message) for t, name, level, message in received["diagnostic_levels"]
               if name == STATUS]
     warned = [t for t, level, message in levels
@@ -121,7 +120,7 @@ def test_fusion_node_restarted_while_data_flows(tmp_path):
         wait_for_output(second, tmp_path / "fusion2.log", READY_LOG)
         back = time.monotonic()
         assert player.wait(60) == 0
-    received = json.loads((tmp_path / "received.json").read_text())
+    received = listener_output(tmp_path)
     assert len(poses_between(received, 0, killed)) > 50
     after = poses_between(received, back + 1.0, np.inf)
     assert len(after) > 100

@@ -1,5 +1,4 @@
 """The node graph across processes: bag_play -> fusion_node -> another program on the vehicle."""
-import json
 import time
 from contextlib import ExitStack
 from pathlib import Path
@@ -9,7 +8,7 @@ import pytest
 
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import load_bag, truth_at
-from fixtures.vehicle_listener import READY_LINE
+from fixtures.vehicle_listener import READY_LINE, listener_output
 from wsn_fusion_ros.graph_demo import exe, play_args, private_ros_env, process, wait_for_output
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,7 +39,7 @@ def received(tmp_path_factory):
                                              out / "play.log"))
         assert player.wait(90) == 0, (out / "play.log").read_text()
         time.sleep(1.0)
-    return json.loads((out / "received.json").read_text()), out
+    return listener_output(out), out
 
 
 def test_other_vehicle_software_receives_fused_pose_and_odometry(received):

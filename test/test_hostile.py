@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixtures.vehicle_listener import READY_LINE
+from fixtures.vehicle_listener import READY_LINE, listener_output
 from wsn_fusion_ros.evaluation import load_bag, truth_at
 from wsn_fusion_ros.graph_demo import exe, play_args, private_ros_env, process, wait_for_output
 
@@ -37,7 +37,7 @@ def run_graph(out: Path, hostile: bool) -> tuple[dict, dict | None]:
                                              out / "play.log"))
         assert player.wait(120) == 0, (out / "play.log").read_text()
     sent = json.loads((out / "hostile.log").read_text().splitlines()[-1]) if hostile else None
-    return json.loads((out / "received.json").read_text()), sent
+    return listener_output(out), sent
 
 
 def rmse_2d(poses) -> float:

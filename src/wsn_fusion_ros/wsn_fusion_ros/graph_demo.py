@@ -45,6 +45,7 @@ def process(args: list[str], env: dict[str, str], log: Path) -> Iterator[subproc
                 proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 proc.kill()
+                handle.write(f"\n[killed: still running 10 s after SIGINT]\n")
 
 
 def exe(name: str) -> str:
