@@ -24,6 +24,7 @@ setup(
             "fusion_node = wsn_fusion_ros.fusion_node:main",
             "simulate = wsn_fusion_ros.sim.simulate:main",
             "evaluate = wsn_fusion_ros.evaluate:main",
+            "calibrate_camera = wsn_fusion_ros.calibrate_camera:main",
             "bag_play = wsn_fusion_ros.bag.bag_play:main",
             "bag_record = wsn_fusion_ros.bag.bag_record:main",
         ],

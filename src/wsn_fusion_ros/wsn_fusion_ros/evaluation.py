@@ -48,6 +48,7 @@ class BagData:
     counts: Counter[str] = field(default_factory=Counter)  # what reading the bag set aside
     range_log_times: dict[str, list[float]] = field(default_factory=dict)  # s, per range
     frame_log_times: list[float] = field(default_factory=list)  # s, per frame
+    detection_topics: dict[str, str] = field(default_factory=dict)  # camera frame id: topic
 
 
 def ranges_topic(tag_id: str) -> str:
@@ -80,6 +81,7 @@ def load_bag(path: str | Path, tag_ids: Sequence[str]) -> BagData:
         elif topic.endswith("detections") and message.msgtype == DETECTIONS_TYPE:
             if _add_frame(data, message.msg):
                 data.frame_log_times.append(message.log_time_ns * 1e-9)
+                data.detection_topics.setdefault(message.msg.header.frame_id, topic)
         elif topic.endswith("camera_info") and message.msgtype == CAMERA_INFO_TYPE:
             info = message.msg  # the first usable one, as fusion_node takes them
             if not camera_info_problem(info.k, info.d, info.distortion_model):

@@ -49,3 +49,19 @@ def sigma_plot(path: Path, series: Series, title: str) -> None:
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside right upper", fontsize="small")
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def overlay_plot(path: Path, boxes: np.ndarray, taken: np.ndarray,
+                 tracks: dict[str, np.ndarray], title: str) -> None:
+    """A camera calibration in the image: every box centre (n, 2), those taken as a tag's (k, 2)
+    and each tag's radio track projected with the fitted pose ({tag: (m, 2)}), pixels."""
+    fig, ax = plt.subplots(figsize=(7, 5.5), layout="constrained")
+    ax.plot(boxes[:, 0], boxes[:, 1], ".", color="0.75", ms=3, label="boxes")
+    ax.plot(taken[:, 0], taken[:, 1], ".", color="tab:blue", ms=4, label="taken as the tag's")
+    for tag, pixels in tracks.items():
+        ax.plot(pixels[:, 0], pixels[:, 1], "-", color="tab:red", lw=1, label=f"{tag}, projected")
+    ax.set(xlabel="u [px]", ylabel="v [px]", title=title, aspect="equal")
+    ax.invert_yaxis()
+    fig.legend(loc="outside lower center", ncols=4, fontsize="small")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,344 @@
+"""`calibrate_camera`: a camera's pose in the map from a recorded walk of one or more tags.
+
+The WSN-only track of every tag (the filter `evaluate` runs) gives the body centre at each camera
+frame; module calibration.camera_pose finds which box is whose and the pose that projects the
+track onto them. Output: the pose as a params fragment, its covariance, inliers, reprojection
+RMSE, and a plot of the projected track over the boxes.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy.spatial.transform import Rotation
+
+from . import cli
+from .calibration.camera_pose import (BoxModel, PoseFit, Sighting, in_view, ransac_pose,
+                                      refine_pose, track_in_image)
+from .evaluation import EvaluationError, check_anchors, load_bag, run_fusion, BagData
+from .filter.camera import CameraModel
+from .filter.motion import position, position_covariance
+from .filter.smoother import rts_smooth
+from .filter.lever_arm import LeverArm
+from .filter.tracker import Estimate
+from .params import MAIN_CAMERA, NODE_NAME, SPECS, FusionConfig, build_config, load_params_file
+from .plots import overlay_plot
+
+PROG = "calibrate_camera"
+SETTLE_S = 2.0  # s: a track's first estimates, before the filter has converged, are not used
+MAX_GAP_S = 0.5  # s: a frame farther than this from the track's estimates on a side is not used
+MIN_INLIERS = 30  # sightings that agree with the pose, below which the walk says too little
+MAX_SIGMA_POSITION = 1.0  # m: a pose less certain than this (1 sigma) is refused as a guess
+MAX_SIGMA_ANGLE_DEG = 5.0  # degrees
+FIXED_LEVER_ARM_M = 1e-3  # m: the prior that holds a lever arm the params do not learn
+GATE_SIGMAS = 3.0  # RANSAC agreement gate, in standard deviations of the projected tag
+
+
+class CalibrationError(RuntimeError):
+    """The walk cannot determine the camera's pose (one-line reason)."""
+
+
+@dataclass(frozen=True)
+class MeasurementSettings:
+    """The camera settings that describe people and the detector (never the pose)."""
+
+    min_score: float
+    person_height: float  # m
+    box_centre_height: float  # m
+    box_centre_bias: tuple[float, float]  # box heights
+    sigma_pixels: float
+    sigma_tag_offset: float  # m
+    lever_arm_sway: float  # m
+    lever_arm_sigma: float  # m
+
+    @classmethod
+    def from_params(cls, flat: dict) -> "MeasurementSettings":
+        """The file's camera.* values where given, the schema's defaults otherwise."""
+        def value(key: str):
+            return flat.get(f"camera.{key}", SPECS[f"camera.{key}"].default)
+        return cls(*(value(k) for k in ("min_score", "person_height", "box_centre_height")),
+                   tuple(value("box_centre_bias")),
+                   *(value(k) for k in ("sigma_pixels", "sigma_tag_offset", "lever_arm_sway",
+                                        "lever_arm_sigma")))
+
+
+def radio_config(flat: dict) -> FusionConfig:
+    """The params' ranges-only config: anchors, tags and range settings; any camera pose ignored."""
+    ranges_only = {k: v for k, v in flat.items()
+                   if not k.startswith(("camera.", "cameras.", "registration."))}
+    return build_config(ranges_only, require_camera=False)
+
+
+def wsn_tracks(config: FusionConfig, data: BagData) -> dict[str, list[Estimate]]:
+    """Each tag's WSN-only estimates over the bag, as `evaluate` computes them, smoothed: a
+    recording is calibrated after the fact, so each estimate may use the ranges after it too."""
+    series, _ = run_fusion(config, {}, data)
+    return {tag: rts_smooth(s["wsn"], config.process_noise_q) for tag, s in series.items()}
+
+
+def track_at(estimates: list[Estimate], stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """States (n, 4) and covariances (n, 4, 4) interpolated at stamps between the two nearest
+    estimates; NaN where a side is farther than MAX_GAP_S or inside the first SETTLE_S."""
+    times = np.array([e.stamp for e in estimates])
+    states = np.array([e.x[:4] for e in estimates])
+    covariances = np.array([e.P[:4, :4] for e in estimates])
+    after = np.clip(np.searchsorted(times, stamps), 1, len(times) - 1)
+    before = after - 1
+    weight = np.clip((stamps - times[before]) / np.maximum(times[after] - times[before], 1e-9), 0, 1)
+    x = (1 - weight)[:, None] * states[before] + weight[:, None] * states[after]
+    P = (1 - weight)[:, None, None] * covariances[before] + weight[:, None, None] * covariances[after]
+    bad = ((stamps - times[before] > MAX_GAP_S) | (times[after] - stamps > MAX_GAP_S)
+           | (stamps < times[0] + SETTLE_S) | (stamps > times[-1]))
+    x[bad] = np.nan
+    return x, P
+
+
+def sightings_of(camera_frame: str, data: BagData, tracks: dict[str, list[Estimate]],
+                 lens: CameraModel, settings: MeasurementSettings) -> list[Sighting]:
+    """One Sighting per (frame of the camera with a usable box, tag with a track then). The
+    tag's spread around its carrier's body: lever_arm_sway while walking (the arm itself is
+    fitted), sigma_tag_offset standing (the arm's direction is unknown)."""
+    frames = [(stamp, [b for b in boxes if b.score >= settings.min_score and b.height > 0])
+              for stamp, boxes, frame_id, _ in data.frames if frame_id == camera_frame]
+    frames = [(stamp, boxes) for stamp, boxes in frames if boxes]
+    if not frames:
+        return []
+    stamps = np.array([stamp for stamp, _ in frames])
+    bias = np.asarray(settings.box_centre_bias, dtype=float)
+    sightings = []
+    for tag, estimates in tracks.items():
+        if len(estimates) < 2:
+            continue
+        states, covariances = track_at(estimates, stamps)
+        known = ~np.isnan(states[:, 0])
+        walking = np.zeros((len(stamps), 2, 2))
+        walking[known] = LeverArm.of(0, states[known], covariances[known]).frames
+        for (stamp, boxes), x, P, W in zip(frames, states, covariances, walking):
+            if np.isnan(x[0]):
+                continue
+            spread = settings.lever_arm_sway if W.any() else settings.sigma_tag_offset
+            covariance = np.zeros((3, 3))
+            covariance[:2, :2] = position_covariance(P) + spread**2 * np.eye(2)
+            heights = np.array([b.height for b in boxes], dtype=float)
+            centres = np.array([(b.u, b.v) for b in boxes], dtype=float) - heights[:, None] * bias
+            sightings.append(Sighting(stamp, tag, np.array([*position(x), 0.0]), covariance, W,
+                                      lens.undistort(centres), heights))
+    return sightings
+
+
+def calibrate(camera_frame: str, data: BagData, tracks: dict[str, list[Estimate]],
+              settings: MeasurementSettings, seed: int = 0) -> tuple[PoseFit, list[Sighting]]:
+    """The pose of the camera whose detections carry `camera_frame`; CalibrationError when the
+    walk does not determine it."""
+    if camera_frame not in data.camera_infos:
+        raise CalibrationError(f"{camera_frame}: no usable sensor_msgs/CameraInfo in the bag "
+                               "(the intrinsics come from it)")
+    lens = _lens(data, camera_frame)
+    sightings = sightings_of(camera_frame, data, tracks, lens, settings)
+    if len(sightings) < MIN_INLIERS:
+        raise CalibrationError(f"{camera_frame}: {len(sightings)} frames with boxes while a tag "
+                               f"is tracked; at least {MIN_INLIERS} are needed")
+    first = ransac_pose(lens.K, sightings, settings.person_height, _gates(lens, sightings, settings),
+                        np.random.default_rng(seed))
+    if first is None or first[2] < MIN_INLIERS:
+        raise CalibrationError(f"{camera_frame}: no pose agrees with {MIN_INLIERS} frames "
+                               "(is the tag in this camera's view?)")
+    sightings = [sightings[i] for i in in_view(lens.K, first[0], first[1], sightings,
+                                                settings.person_height)]
+    fit = refine_pose(lens.K, sightings, first[0], first[1], box_model(settings))
+    _check(camera_frame, fit)
+    return fit, sightings
+
+
+def _lens(data: BagData, camera_frame: str) -> CameraModel:
+    """The camera's intrinsics and distortion from its CameraInfo (the pose is not used)."""
+    K, D = data.camera_infos[camera_frame]
+    return CameraModel.from_pose(K, D, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
+def box_model(settings: MeasurementSettings) -> BoxModel:
+    """How boxes are taken: the params' person and detector, and the fused filter's prior on
+    the lever arm (lever_arm_sigma 0, not learned there: held at zero here)."""
+    return BoxModel(settings.person_height, settings.sigma_pixels,
+                    max(settings.lever_arm_sigma, FIXED_LEVER_ARM_M))
+
+
+def _gates(lens: CameraModel, sightings: list[Sighting], settings: MeasurementSettings
+           ) -> np.ndarray:
+    """RANSAC gate per sighting (pixels): GATE_SIGMAS of the box noise and of the radio's
+    position error seen at the depth the box height implies."""
+    depth = np.array([lens.focal_length * settings.person_height / np.median(s.heights)
+                      for s in sightings])
+    sigma_xy = np.array([math.sqrt(np.trace(s.covariance) / 2) for s in sightings])
+    return GATE_SIGMAS * np.hypot(settings.sigma_pixels, lens.focal_length * sigma_xy / depth)
+
+
+def _check(camera_frame: str, fit: PoseFit) -> None:
+    if fit.inliers < MIN_INLIERS:
+        raise CalibrationError(f"{camera_frame}: only {fit.inliers} frames agree with the pose; "
+                               f"at least {MIN_INLIERS} are needed")
+    position, angles = fit.sigma_position.max(), fit.sigma_angles_deg.max()
+    if not (position <= MAX_SIGMA_POSITION and angles <= MAX_SIGMA_ANGLE_DEG):
+        raise CalibrationError(
+            f"{camera_frame}: the walk does not determine the pose (sigma {position:.2f} m, "
+            f"{angles:.1f} deg; walk across the view, not only along the optical axis)")
+
+
+def fragment(camera_name: str, camera_frame: str, fit: PoseFit) -> dict:
+    """The params (ros__parameters body, as a dict) that set the camera's pose."""
+    pose = {"frame_id": camera_frame, "position": [round(float(v), 4) for v in fit.position],
+            "orientation": [round(float(v), 6) for v in fit.orientation]}
+    return {"camera": pose} if camera_name == MAIN_CAMERA else {"cameras": {camera_name: pose}}
+
+
+def camera_name_of(camera_frame: str, flat: dict, topics: dict[str, str]) -> str:
+    """The params name of a camera: the one the params give that frame id, else the namespace of
+    its detections topic (`<name>/detections`)."""
+    if flat.get("camera.frame_id", SPECS["camera.frame_id"].default) == camera_frame:
+        return MAIN_CAMERA
+    for key, value in flat.items():
+        if key.startswith("cameras.") and key.endswith(".frame_id") and value == camera_frame:
+            return key.split(".")[1]
+    namespace = topics.get(camera_frame, "").strip("/").rsplit("/", 1)[0]
+    return namespace or MAIN_CAMERA
+
+
+def params_pose(camera_name: str, flat: dict) -> tuple[list, list] | None:
+    """The pose the params file gives the camera (position, orientation), or None."""
+    prefix = "camera." if camera_name == MAIN_CAMERA else f"cameras.{camera_name}."
+    position, orientation = flat.get(prefix + "position"), flat.get(prefix + "orientation")
+    return (position, orientation) if position is not None and orientation is not None else None
+
+
+def report(fit: PoseFit, sightings: list[Sighting], given: tuple[list, list] | None) -> dict:
+    """What the fit says, as JSON-ready values; against the params' own pose where given."""
+    result = {
+        "position": fit.position.round(4).tolist(), "orientation": fit.orientation.round(6).tolist(),
+        "sigma_position_m": fit.sigma_position.round(4).tolist(),
+        "sigma_angles_deg": fit.sigma_angles_deg.round(3).tolist(),
+        "covariance": fit.covariance.tolist(), "inliers": fit.inliers, "sightings": len(sightings),
+        "reprojection_rmse_px": round(fit.reprojection_rmse, 2),
+        "lever_arms_m": dict(zip(dict.fromkeys(s.track for s in sightings),
+                                 fit.lever_arms.round(3).tolist()))}
+    if given is not None:
+        position_error, angle_error = pose_difference(fit.position, fit.orientation, *given)
+        result["against_params"] = {"position_m": round(position_error, 4),
+                                    "angle_deg": round(angle_error, 3)}
+    return result
+
+
+def pose_difference(position_a, orientation_a, position_b, orientation_b) -> tuple[float, float]:
+    """Distance (m) and rotation angle (degrees) between two poses (position, quaternion x, y,
+    z, w)."""
+    rotation = Rotation.from_quat(orientation_a) * Rotation.from_quat(orientation_b).inv()
+    return (float(np.linalg.norm(np.subtract(position_a, position_b))),
+            float(np.degrees(rotation.magnitude())))
+
+
+def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
+        seed: int = 0) -> dict:
+    """Calibrate every camera of the bag (or the one whose frame id or name is `camera`); write
+    the params fragment to `output`, `<output stem>.json` and a plot per camera beside it.
+    Returns the JSON report; CalibrationError when no camera could be calibrated."""
+    flat = load_params_file(params_file)
+    config = radio_config(flat)
+    data = load_bag(bag, config.tag_ids)
+    if not any(data.ranges.values()):
+        raise EvaluationError(f"{bag}: no sensor_msgs/Range messages on "
+                              f"{', '.join(f'tags/{t}/ranges' for t in config.tag_ids)}")
+    check_anchors(config, data)
+    frames = sorted({frame_id for _, _, frame_id, _ in data.frames})
+    names = {frame: camera_name_of(frame, flat, data.detection_topics) for frame in frames}
+    if camera is not None:
+        frames = [f for f in frames if camera in (f, names[f])]
+        if not frames:
+            raise CalibrationError(f"--camera {camera}: the bag has no detections of it (it has "
+                                   f"{', '.join(f'{names[f]} ({f})' for f in names) or 'none'})")
+    if not frames:
+        raise CalibrationError(f"{bag}: no detections (sensor_msgs/PointCloud2 <camera>/detections)")
+    tracks = wsn_tracks(config, data)
+    settings = MeasurementSettings.from_params(flat)
+    body, cameras, refused = {}, {}, {}
+    for frame in frames:
+        try:
+            fit, sightings = calibrate(frame, data, tracks, settings, seed)
+        except CalibrationError as error:
+            refused[frame] = str(error)
+            continue
+        _merge(body, fragment(names[frame], frame, fit))
+        cameras[frame] = report(fit, sightings, params_pose(names[frame], flat)) | {
+            "name": names[frame]}
+        _plot(output.with_name(f"{output.stem}_{names[frame]}.png"), data, frame, fit, sightings,
+              settings, f"{bag.name}: {names[frame]} ({frame})")
+    result = {"cameras": cameras, "refused": refused}
+    if not cameras:
+        raise CalibrationError("; ".join(refused.values()))
+    output.parent.mkdir(parents=True, exist_ok=True)
+    output.write_text(_comments(cameras) + yaml.safe_dump(
+        {NODE_NAME: {"ros__parameters": body}}, sort_keys=False, default_flow_style=None))
+    output.with_suffix(".json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+def _plot(path: Path, data: BagData, frame: str, fit: PoseFit, sightings: list[Sighting],
+          settings: MeasurementSettings, title: str) -> None:
+    lens = _lens(data, frame)
+    boxes = np.concatenate([s.pixels for s in sightings])
+    taken = np.array([s.pixels[k] for s, k in zip(sightings, fit.chosen) if k is not None])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    overlay_plot(path, boxes, taken.reshape(-1, 2),
+                 track_in_image(lens.K, sightings, fit, box_model(settings)), title)
+
+
+def _merge(into: dict, fragment_body: dict) -> None:
+    for key, value in fragment_body.items():
+        if isinstance(value, dict):
+            into.setdefault(key, {}).update(value)
+        else:
+            into[key] = value
+
+
+def _comments(cameras: dict) -> str:
+    lines = [f"# {PROG}: {c['name']}: sigma position {c['sigma_position_m']} m, angles "
+             f"{c['sigma_angles_deg']} deg; {c['inliers']} of {c['sightings']} frames agree, "
+             f"reprojection RMSE {c['reprojection_rmse_px']} px" for c in cameras.values()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point."""
+    parser = cli.parser(PROG, "Estimate each camera's pose in the map from a recorded walk of one "
+                        "or more tags (ranges, detections, camera_info); writes the pose as a "
+                        "params fragment, a JSON report (covariance, inliers, reprojection RMSE) "
+                        "and a plot of the projected track over the boxes per camera.")
+    parser.add_argument("bag", type=Path, help="rosbag2 bag folder or file (MCAP or sqlite3)")
+    parser.add_argument("--params-file", type=Path, required=True, help="fusion params YAML "
+                        "(anchors and tags; a camera's pose in it is ignored)")
+    parser.add_argument("--camera", help="only this camera (its name or optical frame id)")
+    parser.add_argument("--output", type=Path, default=Path("camera_pose.yaml"),
+                        help="params fragment to write (default camera_pose.yaml); the report "
+                        "<stem>.json and plots <stem>_<camera>.png go beside it")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the RANSAC draws")
+    args = parser.parse_args(cli.strip_ros_args(sys.argv[1:] if argv is None else argv))
+
+    def body() -> None:
+        result = run(args.bag, args.params_file, args.output, args.camera, args.seed)
+        for frame, camera in result["cameras"].items():
+            print(f"{camera['name']} ({frame}): position {camera['position']} orientation "
+                  f"{camera['orientation']}; sigma {camera['sigma_position_m']} m "
+                  f"{camera['sigma_angles_deg']} deg; {camera['inliers']}/{camera['sightings']} "
+                  f"frames, RMSE {camera['reprojection_rmse_px']} px")
+        for frame, reason in result["refused"].items():
+            print(f"{PROG}: refused {reason}", file=sys.stderr)
+        print(f"wrote {args.output}")
+
+    return cli.run(PROG, body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

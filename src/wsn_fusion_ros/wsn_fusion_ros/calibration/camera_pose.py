@@ -1,0 +1,426 @@
+"""A camera's pose in the map from a tagged walk: radio positions against person boxes.
+
+Each `Sighting` is one camera frame at which the radio knows a tag's body centre (a world point
+with its covariance); the frame's boxes are candidates, and which of them (if any) is the tag's
+is unknown. The pose is found in two steps:
+1. `ransac_pose`: hypotheses from three sightings, each with one of its boxes, lifted to camera
+   coordinates by the box height (a person of known height at depth Z is f H / Z pixels tall) and
+   aligned to the radio points (Kabsch); the hypothesis that the most sightings agree with wins.
+   No initial guess, any number of people in view.
+2. `refine_pose`: the reprojection error of the box centres (Eq. 14), each whitened by its own
+   covariance S = J P J^T + sigma_px^2 I (the radio's position covariance P carried through the
+   projection Jacobian J), minimised over the six pose parameters, the association redone at each
+   pass. The covariance is the Gauss-Newton one, inflated by the residuals' correlation in time.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.spatial.transform import Rotation
+
+from ..filter.camera import CameraModel
+
+RANSAC_HYPOTHESES = 4000
+RANSAC_BATCH = 100
+SCORED_SIGHTINGS = 2000  # a hypothesis is scored on at most this many sightings, drawn at random
+MIN_SAMPLE_SPREAD_S, MAX_SAMPLE_SPREAD_S = 1.0, 5.0  # s between a hypothesis' sightings
+TAG_KEY_S = 1e7  # s: apart on one axis, the sightings of two tags never mix
+VIEW_MARGIN = 0.25
+RIGID_DRAWS = 20  # triples drawn per hypothesis kept: most are no rigid motion
+RIGID_TOLERANCE, RIGID_SLACK_M = 0.2, 0.8
+HEIGHT_GATE = 0.4  # |log(box height / the height a person at the depth would have)| that agrees
+INLIER_CHI2 = 11.8  # 2 dof, 99.7 %: a box this close (whitened) is the tag's
+REFINE_PASSES = 4
+MIN_USED = 6  # sightings below which the pose is not fitted
+ROBUST_SCALE = 2.0  # whitened residual beyond which soft-L1 turns linear
+
+
+class Sighting(NamedTuple):
+    """A camera frame at which the radio knows where a tag's carrier stands."""
+
+    stamp: float  # s
+    track: str  # whose radio track (the tag id): residuals correlate along one track
+    ground: np.ndarray  # (3,) where the tag is over the ground: world x, y and 0, m
+    covariance: np.ndarray  # (3, 3) m^2
+    walking_frame: np.ndarray  # (2, 2) columns ahead and left (filter.lever_arm), 0 standing
+    pixels: np.ndarray  # (k, 2) undistorted box centres, pixels
+    heights: np.ndarray  # (k,) box heights, pixels
+
+
+@dataclass(frozen=True)
+class PoseFit:
+    """A camera pose with what supports it."""
+
+    position: np.ndarray  # (3,) optical frame origin in the world, m
+    orientation: np.ndarray  # (4,) quaternion x, y, z, w of the optical frame in the world
+    covariance: np.ndarray  # (6, 6): position (m) then rotation vector (rad), world axes
+    inliers: int  # sightings whose chosen box agrees with the pose
+    reprojection_rmse: float  # pixels, over the inliers
+    chosen: list[int | None]  # per sighting: the index of its box that is the tag's, or None
+    lever_arms: np.ndarray  # (tags, 2): each tag's carrier stands this far ahead, left of it, m
+
+    @property
+    def sigma_position(self) -> np.ndarray:
+        """Standard deviations of the position (x, y, z), m."""
+        return np.sqrt(np.diag(self.covariance)[:3])
+
+    @property
+    def sigma_angles_deg(self) -> np.ndarray:
+        """Standard deviations of the small rotations about world x, y, z, degrees."""
+        return np.degrees(np.sqrt(np.diag(self.covariance)[3:]))
+
+
+def lift_boxes(K: np.ndarray, pixels: np.ndarray, heights: np.ndarray, person_height: float
+               ) -> np.ndarray:
+    """Camera-frame points (k, 3) of box centres at the depth their height implies, Z = f H / h."""
+    depth = K[1, 1] * person_height / heights
+    rays = np.column_stack([(pixels[:, 0] - K[0, 2]) / K[0, 0], (pixels[:, 1] - K[1, 2]) / K[1, 1],
+                            np.ones(len(pixels))])
+    return rays * depth[:, None]
+
+
+def kabsch(camera_points: np.ndarray, world_points: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (b, 3, 3) world_from_optical and origins (b, 3) that best map camera points
+    (b, n, 3) onto world points (b, n, 3) in least squares (Kabsch / Umeyama without scale)."""
+    q_mean, p_mean = camera_points.mean(axis=1), world_points.mean(axis=1)
+    cross = np.einsum("bni,bnj->bij", camera_points - q_mean[:, None], world_points - p_mean[:, None])
+    u, _, vt = np.linalg.svd(cross)
+    sign = np.sign(np.linalg.det(np.einsum("bij,bjk->bik", u, vt)))
+    flip = np.ones((len(sign), 3))
+    flip[:, 2] = sign
+    rotation = np.einsum("bji,bj,bkj->bik", vt, flip, u)
+    return rotation, p_mean - np.einsum("bij,bj->bi", rotation, q_mean)
+
+
+def _padded(sightings: Sequence[Sighting]) -> tuple[np.ndarray, np.ndarray]:
+    """Every sighting's candidate pixels (m, kmax, 2) and heights (m, kmax), NaN-padded."""
+    width = max(len(s.pixels) for s in sightings)
+    pixels = np.full((len(sightings), width, 2), np.nan)
+    heights = np.full((len(sightings), width), np.nan)
+    for i, s in enumerate(sightings):
+        pixels[i, :len(s.pixels)] = s.pixels
+        heights[i, :len(s.heights)] = s.heights
+    return pixels, heights
+
+
+def _project(K: np.ndarray, rotations: np.ndarray, origins: np.ndarray, points: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (b, m, 2) and depths (b, m) of world points (m, 3) under poses (b, ...)."""
+    cam = np.einsum("bji,bmj->bmi", rotations, points[None] - origins[:, None])
+    depth = cam[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = K[0, 0] * cam[..., 0] / depth + K[0, 2]
+        v = K[1, 1] * cam[..., 1] / depth + K[1, 2]
+    return np.stack([u, v], axis=-1), depth
+
+
+def ransac_pose(K: np.ndarray, sightings: Sequence[Sighting], person_height: float,
+                gate_pixels: np.ndarray, rng: np.random.Generator
+                ) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The hypothesis (world_from_optical, origin, score) the sightings agree with best. Each
+    comes from three sightings of one tag a few seconds apart (a tag in view at one moment is
+    likely in view a little later), each with one of its boxes at random. A sighting agrees when
+    a box of the right size lies within its `gate_pixels` of the tag's projection, in front of
+    the camera, by 1 - (distance / gate)^2 (MSAC); a box agrees with one tag at most, so tags
+    that a wrong pose throws onto the same person do not add up. None when no tag has such
+    sightings."""
+    stamps = np.array([s.stamp for s in sightings])
+    tags = np.unique([s.track for s in sightings], return_inverse=True)[1]
+    lifted = [lift_boxes(K, s.pixels, s.heights, person_height) for s in sightings]
+    points = np.array([s.ground for s in sightings]) + np.array([0.0, 0.0, person_height / 2])
+    scored = _scored_sightings(stamps, rng)
+    candidates, heights = _padded([sightings[i] for i in scored])
+    frame_of = np.unique(stamps[scored], return_inverse=True)[1]
+    best = None
+    for _ in range(RANSAC_HYPOTHESES // RANSAC_BATCH):
+        picks = _local_triples(stamps, tags, RIGID_DRAWS * RANSAC_BATCH, rng)
+        if picks is None:
+            return None
+        camera_points = np.array([[lifted[i][rng.integers(len(lifted[i]))] for i in row]
+                                  for row in picks])
+        rigid = _rigid(camera_points, points[picks])
+        if not rigid.any():
+            continue
+        camera_points, picks = camera_points[rigid][:RANSAC_BATCH], picks[rigid][:RANSAC_BATCH]
+        rotations, origins = kabsch(camera_points, points[picks])
+        score = _support(K, rotations, origins, points[scored], candidates, heights,
+                         gate_pixels[scored], frame_of, person_height)
+        k = int(np.argmax(score))
+        if best is None or score[k] > best[2]:
+            best = (rotations[k], origins[k], float(score[k]))
+    return best
+
+
+def _rigid(camera_points: np.ndarray, world_points: np.ndarray) -> np.ndarray:
+    """Which triples (b, 3, 3) are as far apart in the camera as in the world, within what the
+    box heights (RIGID_TOLERANCE of the depth) and the radio (RIGID_SLACK_M) allow: only those
+    can be one rigid motion."""
+    pairs = ([0, 1, 2], [1, 2, 0])
+    camera = np.linalg.norm(camera_points[:, pairs[0]] - camera_points[:, pairs[1]], axis=-1)
+    world = np.linalg.norm(world_points[:, pairs[0]] - world_points[:, pairs[1]], axis=-1)
+    depth = 0.5 * (camera_points[:, pairs[0], 2] + camera_points[:, pairs[1], 2])
+    return np.all(np.abs(camera - world) < RIGID_TOLERANCE * depth + RIGID_SLACK_M, axis=1)
+
+
+def _support(K: np.ndarray, rotations: np.ndarray, origins: np.ndarray, points: np.ndarray,
+             candidates: np.ndarray, heights: np.ndarray, gates: np.ndarray,
+             frame_of: np.ndarray, person_height: float) -> np.ndarray:
+    """Each pose's support by the scored sightings (see ransac_pose)."""
+    pixels, depth = _project(K, rotations, origins, points)
+    distance = np.linalg.norm(pixels[:, :, None, :] - candidates[None], axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        size = np.abs(np.log(heights[None] * depth[:, :, None] / (K[1, 1] * person_height)))
+        support = 1.0 - (distance / gates[None, :, None]) ** 2
+    support[~((size < HEIGHT_GATE) & (depth[:, :, None] > 0) & (support > 0))] = 0.0
+    return np.array([_unique_support(frame_of, row) for row in support])
+
+
+def _scored_sightings(stamps: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The sightings of whole frames drawn at random, up to about SCORED_SIGHTINGS."""
+    frames = rng.permutation(np.unique(stamps))
+    per_frame = max(1.0, len(stamps) / len(frames))
+    chosen = frames[:max(1, int(SCORED_SIGHTINGS / per_frame))]
+    return np.flatnonzero(np.isin(stamps, chosen))
+
+
+def _unique_support(frame_of: np.ndarray, support: np.ndarray) -> float:
+    """Total support (sightings, boxes) when each box of a frame backs one sighting at most:
+    each sighting takes its best box, and a box taken twice counts once, at its best."""
+    box = np.argmax(support, axis=1)
+    value = support[np.arange(len(box)), box]
+    key = frame_of * support.shape[1] + box
+    order = np.lexsort((-value, key))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = key[order][1:] != key[order][:-1]
+    return float(value[order][first].sum())
+
+
+def _local_triples(stamps: np.ndarray, tags: np.ndarray, count: int, rng: np.random.Generator
+                   ) -> np.ndarray | None:
+    """Up to `count` index triples of sightings of one tag, each the next one's predecessor by
+    MIN_SAMPLE_SPREAD_S to MAX_SAMPLE_SPREAD_S."""
+    key = tags * TAG_KEY_S + (stamps - stamps.min())  # one sorted axis, tag after tag
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    first = rng.integers(len(key), size=4 * count)
+    chain = [first]
+    for _ in range(2):
+        lo = np.searchsorted(sorted_key, sorted_key[chain[-1]] + MIN_SAMPLE_SPREAD_S)
+        hi = np.searchsorted(sorted_key, sorted_key[chain[-1]] + MAX_SAMPLE_SPREAD_S)
+        chain.append(np.minimum(lo + (rng.random(len(lo)) * (hi - lo)).astype(int),
+                                len(key) - 1))
+        chain[-1][hi <= lo] = -1
+    triples = np.column_stack(chain)
+    triples = triples[(triples >= 0).all(axis=1)][:count]
+    return order[triples] if len(triples) else None
+
+
+def in_view(K: np.ndarray, world_from_optical: np.ndarray, origin: np.ndarray,
+            sightings: Sequence[Sighting], person_height: float) -> list[int]:
+    """The sightings whose tag a pose puts in front of the camera and near its image (the image
+    taken as 2 c_x by 2 c_y, VIEW_MARGIN of it around): the only ones that can say anything."""
+    points = np.array([s.ground for s in sightings]) + np.array([0.0, 0.0, person_height / 2])
+    pixels, depth = _project(K, world_from_optical[None], origin[None], points)
+    size = 2.0 * K[[0, 1], [2, 2]]
+    inside = np.all((pixels[0] > -VIEW_MARGIN * size) & (pixels[0] < (1 + VIEW_MARGIN) * size),
+                    axis=1)
+    return [int(i) for i in np.flatnonzero(inside & (depth[0] > 0))]
+
+
+POSE, LEVER_ARMS = slice(0, 6), 6  # the parameter vector's parts: pose, then lever arms
+
+
+def _camera(K: np.ndarray, params: np.ndarray) -> CameraModel:
+    """The pinhole camera of the parameters' pose (position, rotation vector)."""
+    rotation = Rotation.from_rotvec(params[3:6]).as_matrix()
+    return CameraModel(K=K, D=np.zeros(5), position=params[:3].copy(), world_from_optical=rotation)
+
+
+class BoxModel(NamedTuple):
+    """What a box says: a person standing at a ground point, H tall, spans from the projection
+    of the head to that of the feet, and its centre is their midpoint, with the detector's
+    spread on it. (Its height says how far the person is only as well as people's heights and
+    the detector's box heights agree, 1.04 +- 0.14 on real footage, DESIGN.md 7b: the pose is
+    fitted to the centres; the heights only screen hypotheses.) The person stands where the tag
+    is plus the tag's lever arm (module filter.lever_arm: ahead and left of the walking
+    direction, one per tag, a prior of `lever_arm_prior` m on each)."""
+
+    person_height: float  # m
+    sigma_pixels: float
+    lever_arm_prior: float  # m
+
+
+class Problem:
+    """The sightings as arrays, and the parameters: the global ones (pose; each tag's lever arm,
+    ahead and left) and, per sighting, where the tag truly was less where the radio put it (the
+    radio's error, with its covariance as prior)."""
+
+    def __init__(self, K: np.ndarray, sightings: Sequence[Sighting], model: BoxModel):
+        self.K, self.sightings, self.model = K, sightings, model
+        self.tags = list(dict.fromkeys(s.track for s in sightings))
+        self.tag_index = np.array([self.tags.index(s.track) for s in sightings])
+        self.tag_ground = np.array([s.ground for s in sightings])
+        self.walking_frames = np.array([s.walking_frame for s in sightings])
+        self.covariances = np.array([s.covariance for s in sightings])
+        self.radio_whiteners = np.linalg.inv(np.linalg.cholesky(self.covariances[:, :2, :2]))
+        self.globals = LEVER_ARMS + 2 * len(self.tags)
+
+    def initial(self, world_from_optical: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """Parameters at a pose, no lever arms, the radio taken as it is."""
+        return np.concatenate([origin, Rotation.from_matrix(world_from_optical).as_rotvec(),
+                               np.zeros(2 * len(self.tags) + 2 * len(self.sightings))])
+
+    def predict(self, params: np.ndarray, rows: np.ndarray | slice = slice(None),
+                radio_error: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Box centres (n, 2) of the sightings' people, their depths (n,) and the Jacobians
+        (n, 2, 3) of the centres by the ground point; `radio_error` False: where the radio says."""
+        arms = params[LEVER_ARMS:self.globals].reshape(-1, 2)[self.tag_index[rows]]
+        offset = np.einsum("nij,nj->ni", self.walking_frames[rows], arms)
+        if radio_error:
+            offset = offset + params[self.globals:].reshape(-1, 2)[rows]
+        ground = self.tag_ground[rows] + np.column_stack([offset, np.zeros(len(offset))])
+        camera = _camera(self.K, params)
+        head = ground + np.array([0.0, 0.0, self.model.person_height])
+        (feet_px, feet_z), (head_px, head_z) = camera.project(ground), camera.project(head)
+        J_feet, J_head = camera.projection_jacobian(ground), camera.projection_jacobian(head)
+        return 0.5 * (feet_px + head_px), np.minimum(feet_z, head_z), 0.5 * (J_feet + J_head)
+
+    def associate(self, params: np.ndarray) -> list[int | None]:
+        """Per sighting the box nearest to the tag's prediction from the radio, whitened by
+        S = J P J^T + sigma_px^2 I, within INLIER_CHI2."""
+        predicted, depth, J = self.predict(params, radio_error=False)
+        S = J @ self.covariances @ np.swapaxes(J, 1, 2) + self.model.sigma_pixels**2 * np.eye(2)
+        whiteners = np.linalg.inv(np.linalg.cholesky(S))
+        chosen = []
+        for s, expected, lam, W in zip(self.sightings, predicted, depth, whiteners):
+            d2 = np.sum(((s.pixels - expected) @ W.T) ** 2, axis=1) if lam > 0 else np.array([np.inf])
+            k = int(np.argmin(d2))
+            chosen.append(k if d2[k] < INLIER_CHI2 else None)
+        return chosen
+
+    def residuals(self, chosen: list[int | None]):
+        """The residual function of the chosen boxes (whitened by the box noise), the radio
+        errors (whitened by the radio's covariance) and the lever arms (by their prior), and
+        its Jacobian's sparsity."""
+        rows = np.array([i for i, k in enumerate(chosen) if k is not None], dtype=int)
+        observed = np.array([self.sightings[i].pixels[chosen[i]] for i in rows]).reshape(-1, 2)
+        G = self.globals
+
+        def residuals(params: np.ndarray) -> np.ndarray:
+            boxes = (observed - self.predict(params, rows)[0]) / self.model.sigma_pixels
+            radio = np.einsum("nij,nj->ni", self.radio_whiteners, params[G:].reshape(-1, 2))
+            return np.concatenate([boxes.ravel(), radio.ravel(),
+                                   params[LEVER_ARMS:G] / self.model.lever_arm_prior])
+
+        n, m = len(self.sightings), len(rows)
+        box_rows = np.repeat(np.arange(2 * m), LEVER_ARMS + 4)
+        arm = LEVER_ARMS + 2 * self.tag_index[rows]
+        local = G + 2 * rows
+        per_box = np.column_stack([np.tile(np.arange(LEVER_ARMS), (m, 1)), arm, arm + 1,
+                                   local, local + 1])
+        box_cols = np.repeat(per_box, 2, axis=0).ravel()
+        radio_rows = 2 * m + np.repeat(np.arange(2 * n), 2)
+        radio_cols = G + np.repeat(np.arange(n) * 2, 4) + np.tile([0, 1, 0, 1], n)
+        arm_rows = 2 * m + 2 * n + np.arange(G - LEVER_ARMS)
+        sparsity = coo_matrix((np.ones(len(box_rows) + len(radio_rows) + len(arm_rows)),
+                               (np.concatenate([box_rows, radio_rows, arm_rows]),
+                                np.concatenate([box_cols, radio_cols, LEVER_ARMS + np.arange(
+                                    G - LEVER_ARMS)]))),
+                              shape=(2 * m + 2 * n + G - LEVER_ARMS, G + 2 * n)).tocsr()
+        sparsity.data[:] = 1
+        return residuals, sparsity, rows
+
+
+def track_in_image(K: np.ndarray, sightings: Sequence[Sighting], fit: PoseFit, model: BoxModel
+                   ) -> dict[str, np.ndarray]:
+    """Each tag's predicted box centres (m, 2) under a fitted pose, from the radio's positions."""
+    problem = Problem(K, sightings, model)
+    params = problem.initial(Rotation.from_quat(fit.orientation).as_matrix(), fit.position)
+    params[LEVER_ARMS:problem.globals] = fit.lever_arms.ravel()
+    centres = problem.predict(params, radio_error=False)[0][:, :2]
+    return {tag: centres[problem.tag_index == k] for k, tag in enumerate(problem.tags)}
+
+
+def refine_pose(K: np.ndarray, sightings: Sequence[Sighting], world_from_optical: np.ndarray,
+                origin: np.ndarray, model: BoxModel) -> PoseFit:
+    """Least-squares pose from a first one (see the module docstring)."""
+    problem = Problem(K, sightings, model)
+    params = problem.initial(world_from_optical, origin)
+    fit = None
+    for _ in range(REFINE_PASSES):
+        chosen = problem.associate(params)
+        if sum(k is not None for k in chosen) < MIN_USED:
+            break
+        residuals, sparsity, _ = problem.residuals(chosen)
+        fit = least_squares(residuals, params, jac_sparsity=sparsity, loss="soft_l1",
+                            f_scale=ROBUST_SCALE, x_scale="jac")
+        params = fit.x
+    return _fit(problem, params, problem.associate(params))
+
+
+def _fit(problem: Problem, params: np.ndarray, chosen: list[int | None]) -> PoseFit:
+    """PoseFit with the pose's Gauss-Newton covariance (the radio errors marginalised by their
+    Schur complement), inflated by the correlation in time of the residuals."""
+    used = [i for i, k in enumerate(chosen) if k is not None]
+    covariance, rmse = np.full((6, 6), np.inf), float("nan")
+    if len(used) >= MIN_USED:
+        residuals, sparsity, rows = problem.residuals(chosen)
+        fit = least_squares(residuals, params, jac_sparsity=sparsity, max_nfev=1)  # its Jacobian
+        white = residuals(params)
+        boxes = white[:2 * len(rows)].reshape(-1, 2)
+        radio = white[2 * len(rows):2 * len(rows) + 2 * len(problem.sightings)].reshape(-1, 2)
+        rmse = problem.model.sigma_pixels * float(np.sqrt(np.mean(np.sum(boxes**2, axis=1))))
+        tracks = [problem.sightings[i].track for i in rows]
+        scale = max(correlation_inflation(boxes, tracks),
+                    correlation_inflation(radio[rows], tracks))
+        pose = _marginal(fit.jac, problem.globals)
+        if pose is not None:
+            covariance = pose[POSE, POSE] * scale
+    return PoseFit(params[:3].copy(), Rotation.from_rotvec(params[3:6]).as_quat(), covariance,
+                   len(used), rmse, chosen, params[LEVER_ARMS:problem.globals].reshape(-1, 2).copy())
+
+
+def _marginal(jacobian, globals_: int) -> np.ndarray | None:
+    """Covariance of the first `globals_` parameters, the rest (2x2 blocks that only interact
+    with themselves and the globals) eliminated by the Schur complement; None when singular."""
+    H = csr_matrix(jacobian.T @ jacobian)
+    Hgg = H[:globals_, :globals_].toarray()
+    Hgl = H[:globals_, globals_:].toarray()
+    n = (H.shape[0] - globals_) // 2
+    diagonal, beside = H.diagonal()[globals_:], H.diagonal(1)[globals_:]
+    local = np.zeros((n, 2, 2))
+    local[:, 0, 0], local[:, 1, 1] = diagonal[0::2], diagonal[1::2]
+    local[:, 0, 1] = local[:, 1, 0] = beside[0::2]
+    blocks = Hgl.reshape(globals_, n, 2)
+    reduced = Hgg - np.einsum("gni,nij,hnj->gh", blocks, np.linalg.inv(local), blocks)
+    if np.linalg.cond(reduced) > 1e12:
+        return None
+    return np.linalg.inv(reduced)
+
+
+def correlation_inflation(white: np.ndarray, tracks: Sequence[str], max_lag: int = 50) -> float:
+    """Integrated autocorrelation time of the whitened residuals (n, 2), along each track in
+    order: how many correlated residuals count as one independent one (>= 1). Sokal's window:
+    the sum stops at the first lag whose correlation is no longer positive."""
+    names = np.asarray(tracks)
+    worst = 1.0
+    for component in range(white.shape[1]):
+        series = [white[names == name, component] for name in dict.fromkeys(tracks)]
+        centred = [x - x.mean() for x in series if len(x) > 2]
+        total = sum(float(x @ x) for x in centred)
+        if not total:
+            continue
+        tau = 1.0
+        for lag in range(1, max_lag):
+            rho = sum(float(x[:-lag] @ x[lag:]) for x in centred if len(x) > lag) / total
+            if rho <= 0.0:
+                break
+            tau += 2.0 * rho
+        worst = max(worst, tau)
+    return worst

@@ -1,0 +1,146 @@
+"""Camera pose from a tagged walk: the core (calibration.camera_pose), the smoother it uses, and
+the `calibrate_camera` command on the bundled bags."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from filterpy.kalman import KalmanFilter, rts_smoother
+from scipy.spatial.transform import Rotation
+
+from wsn_fusion_ros.calibrate_camera import pose_difference
+from wsn_fusion_ros.calibration.camera_pose import (BoxModel, Sighting, kabsch, ransac_pose,
+                                                    refine_pose)
+from wsn_fusion_ros.filter.camera import CameraModel, look_at_orientation
+from wsn_fusion_ros.filter.motion import process_noise, transition_matrix
+from wsn_fusion_ros.filter.smoother import rts_smooth
+from wsn_fusion_ros.filter.tracker import Estimate
+from wsn_fusion_ros.params import load_params_file
+
+ROOT = Path(__file__).resolve().parents[1]
+BAGS = ROOT / "bags"
+K = np.array([[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]])
+
+
+def test_kabsch_recovers_a_rigid_motion():
+    rng = np.random.default_rng(1)
+    rotation = Rotation.random(4, random_state=2).as_matrix()
+    origin = rng.normal(size=(4, 3))
+    camera_points = rng.normal(size=(4, 5, 3))
+    world = np.einsum("bij,bnj->bni", rotation, camera_points) + origin[:, None]
+    found_rotation, found_origin = kabsch(camera_points, world)
+    assert np.allclose(found_rotation, rotation, atol=1e-9)
+    assert np.allclose(found_origin, origin, atol=1e-9)
+
+
+def test_rts_smooth_equals_filterpy_on_a_constant_velocity_track():
+    rng = np.random.default_rng(3)
+    dt, q, r = 0.1, 0.5, 0.3
+    kf = KalmanFilter(dim_x=4, dim_z=2)
+    kf.F, kf.Q = transition_matrix(dt), process_noise(dt, q)
+    kf.H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+    kf.R, kf.P = r**2 * np.eye(2), np.eye(4)
+    zs = np.column_stack([np.arange(50) * 0.12, np.sin(np.arange(50) * 0.1)]) + rng.normal(0, r, (50, 2))
+    means, covariances, _, _ = kf.batch_filter(zs[:, :, None])
+    expected, expected_P, _, _ = rts_smoother(means, covariances, [kf.F] * 50, [kf.Q] * 50)
+    estimates = [Estimate(k * dt, m.ravel(), P, False) for k, (m, P) in
+                 enumerate(zip(means, covariances))]
+    smoothed = rts_smooth(estimates, q)
+    assert np.allclose([e.x for e in smoothed], expected.reshape(50, 4), atol=1e-9)
+    assert np.allclose([e.P for e in smoothed], expected_P, atol=1e-9)
+
+
+def _walk_sightings(camera: CameraModel, rng: np.random.Generator, people: int = 3,
+                    radio_sigma: float = 0.0) -> list[Sighting]:
+    """A tag walking a figure of eight in front of the camera (as many left turns as right ones:
+    a loop alone cannot tell the tag's side offset from the camera's distance), at 10 Hz,
+    among other people's boxes."""
+    model = BoxModel(1.75, 4.0, 0.15)
+    sightings = []
+    for k in range(200):
+        t = 0.1 * k
+        tag = np.array([2.0 + 2.5 * np.sin(0.3 * t), 8.0 + 2.0 * np.sin(0.6 * t), 0.0])
+        velocity = np.array([0.75 * np.cos(0.3 * t), 1.2 * np.cos(0.6 * t)])
+        ahead = velocity / np.linalg.norm(velocity)
+        walking = np.column_stack([ahead, [-ahead[1], ahead[0]]])
+        others = [tag + np.array([*rng.uniform(-3, 3, 2), 0.0]) for _ in range(people - 1)]
+        grounds = np.array([tag, *others])
+        feet, _ = camera.project(grounds)
+        head, _ = camera.project(grounds + [0.0, 0.0, model.person_height])
+        pixels = 0.5 * (feet + head) + rng.normal(0.0, 1.0, (people, 2))
+        heights = feet[:, 1] - head[:, 1]
+        order = rng.permutation(people)
+        radio = tag + np.array([*rng.normal(0.0, radio_sigma, 2), 0.0])
+        covariance = np.diag([radio_sigma**2 + 1e-4, radio_sigma**2 + 1e-4, 0.0])
+        sightings.append(Sighting(t, "tag_1", radio, covariance, walking, pixels[order],
+                                  heights[order]))
+    return sightings
+
+
+def test_ransac_and_refinement_recover_the_pose_among_other_people():
+    position = np.array([1.0, -2.0, 3.0])
+    camera = CameraModel.from_pose(K, np.zeros(5), position,
+                                   look_at_orientation(position, (2.0, 8.0, 0.0)))
+    sightings = _walk_sightings(camera, np.random.default_rng(4))
+    gates = np.full(len(sightings), 30.0)
+    first = ransac_pose(K, sightings, 1.75, gates, np.random.default_rng(5))
+    assert first is not None and first[2] > 150
+    fit = refine_pose(K, sightings, first[0], first[1], BoxModel(1.75, 1.0, 0.07))
+    assert fit.inliers >= 195
+    orientation = look_at_orientation(position, (2.0, 8.0, 0.0))
+    distance, angle = pose_difference(fit.position, fit.orientation, position, orientation)
+    assert distance < 0.02 and angle < 0.1
+    z = np.concatenate([fit.position - position, (Rotation.from_quat(fit.orientation)
+                                                  * Rotation.from_quat(orientation).inv()).as_rotvec()])
+    assert z @ np.linalg.solve(fit.covariance, z) < 30.0  # 6 dof: the covariance is honest
+
+
+def test_radio_noise_is_carried_into_the_pose_covariance():
+    position = np.array([1.0, -2.0, 3.0])
+    orientation = look_at_orientation(position, (2.0, 8.0, 0.0))
+    camera = CameraModel.from_pose(K, np.zeros(5), position, orientation)
+    sightings = _walk_sightings(camera, np.random.default_rng(6), people=1, radio_sigma=0.3)
+    fit = refine_pose(K, sightings, camera.world_from_optical, position, BoxModel(1.75, 1.0, 0.07))
+    distance, angle = pose_difference(fit.position, fit.orientation, position, orientation)
+    assert fit.sigma_position.max() > 0.05  # 0.3 m radio noise cannot give a centimetre pose
+    assert distance < 3.0 * np.linalg.norm(fit.sigma_position)
+    assert angle < 3.0 * np.linalg.norm(fit.sigma_angles_deg)
+
+
+def _calibrate(bag: str, output: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "wsn_fusion_ros.calibrate_camera",
+                           str(BAGS / bag), "--params-file", str(BAGS / f"{bag}.yaml"),
+                           "--output", str(output), *extra],
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_calibrate_camera_finds_the_crowd_camera_among_twelve_people(tmp_path):
+    done = _calibrate("crowd", tmp_path / "pose.yaml")
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / "pose.json").read_text())["cameras"]["camera_optical"]
+    truth = load_params_file(BAGS / "crowd.yaml")
+    fragment = load_params_file(tmp_path / "pose.yaml")  # a params file as it is
+    assert fragment["camera.frame_id"] == "camera_optical"
+    distance, angle = pose_difference(fragment["camera.position"], fragment["camera.orientation"],
+                                      truth["camera.position"], truth["camera.orientation"])
+    assert report["against_params"]["position_m"] == pytest.approx(distance, abs=1e-3)
+    assert distance < 0.5 and angle < 2.0  # measured 0.33 m, 1.4 deg (docs/calibration.md)
+    assert distance < 3.0 * np.linalg.norm(report["sigma_position_m"])
+    assert angle < 3.0 * np.linalg.norm(report["sigma_angles_deg"])
+    assert report["inliers"] >= 300 and report["reprojection_rmse_px"] < 8.0
+    assert (tmp_path / "pose_camera.png").stat().st_size > 10_000
+
+
+def test_a_walk_along_the_optical_axis_is_refused_not_guessed(tmp_path):
+    done = _calibrate("hallway_away", tmp_path / "pose.yaml")
+    assert done.returncode == 2
+    assert "does not determine the pose" in done.stderr and len(done.stderr.splitlines()) == 1
+    assert not (tmp_path / "pose.yaml").exists()
+
+
+def test_an_unknown_camera_is_a_one_line_error(tmp_path):
+    done = _calibrate("crowd", tmp_path / "pose.yaml", "--camera", "door_9")
+    assert done.returncode == 2
+    assert "--camera door_9: the bag has no detections of it" in done.stderr
