@@ -33,6 +33,7 @@ from .bag.bagio import stamp_seconds
 from .cli import params_file_problem, spin_until_stopped
 from .evaluation import camera_models, frame_appearance, range_from_msg, ranges_topic
 from .filter.camera import camera_info_problem
+from .filter.camera_check import OK, STOPPED, CameraPoseCheck
 from .filter.live import LiveFusion, Output
 from .overlay import draw_tag
 from .filter.registration import OUTSIDE, UNKNOWN, Transition
@@ -335,9 +336,27 @@ class FusionNode(Node):
                            for key, value in tracker.lever_arm().items()})
             status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
             array_msg.status.append(status)
+        array_msg.status += [camera_check_status(self.get_name(), frame_id, check)
+                             for frame_id, check in sorted(self.fusion.camera_checks.items())]
         self.diagnostics_pub.publish(array_msg)
         if self.fusion.registration:
             self._publish_registration_state()  # the probabilities, refreshed
+
+
+def camera_check_status(node: str, frame_id: str, check: CameraPoseCheck) -> DiagnosticStatus:
+    """The diagnostic of a camera's pose check (module camera_check): WARN
+    `camera_pose_suspect` while its boxes disagree with the radio, and `not used` once stopped."""
+    status = DiagnosticStatus(name=f"{node}: camera {frame_id}", hardware_id=frame_id)
+    if check.state == OK:
+        status.level, status.message = DiagnosticStatus.OK, "pose agrees with the radio"
+    else:
+        status.level = DiagnosticStatus.WARN
+        status.message = "camera_pose_suspect" + (": not used" if check.state == STOPPED else "")
+    du, dv = check.offset_px
+    status.values = [KeyValue(key=k, value=v) for k, v in (
+        ("state", check.state), ("statistic_chi2", f"{check.statistic:.2f}"),
+        ("threshold_chi2", f"{check.chi2:.2f}"), ("mean_offset_px", f"{du:.1f}, {dv:.1f}"))]
+    return status
 
 
 def _range_error_values(learned: dict[str, dict[str, float]]) -> dict[str, str]:

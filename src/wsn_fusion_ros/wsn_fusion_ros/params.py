@@ -229,6 +229,15 @@ SCHEMA: tuple[ParamSpec, ...] = (
               _non_negative, unit="m"),
     ParamSpec("camera.lever_arm_sway", float, 0.15, "with lever_arm_sigma: spread (m) of the "
               "tag around its learned offset while walking (a swinging hand)", _positive, unit="m"),
+    ParamSpec("camera.pose_check_chi2", float, 9.2, "pixel measurement, sequential mode: a "
+              "camera whose boxes' mean innovation against the radio-only estimate stays this far "
+              "from zero (chi-square, 2 dof, over pose_check_window) is reported as "
+              "camera_pose_suspect until it falls below half of this (0: no check)", _non_negative),
+    ParamSpec("camera.pose_check_window", float, 5.0, "with pose_check_chi2: time constant of the "
+              "mean innovation, s", _positive, unit="s"),
+    ParamSpec("camera.pose_check_stop_after", float, 2.0, "with pose_check_chi2: a camera suspect "
+              "this long is not used until its boxes agree with the radio again, s",
+              _non_negative, unit="s"),
     # registration (module registration): zones are registration.zones.<name>: [x1, y1, ...]
     ParamSpec("registration.interior", list, ["interior"], "names of the registration.zones "
               "that make up the vehicle interior (registration is on once a zone is given)"),
@@ -322,6 +331,9 @@ class CameraConfig:
     track_max_gap: float = 1.0
     lever_arm_sigma: float = 0.07
     lever_arm_sway: float = 0.15
+    pose_check_chi2: float = 9.2
+    pose_check_window: float = 5.0
+    pose_check_stop_after: float = 2.0
 
 @dataclass(frozen=True)
 class RangeErrorConfig:

@@ -44,6 +44,10 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     candidates = []
     bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
     for row, (_, tracker) in enumerate(active):
+        if not tracker.check_camera(frame_id, views[row][1]):
+            candidates.append(None)  # the camera's pose check stopped it: outside every gate
+            gated.append(set())
+            continue
         allowed = bindings[row].allowed(tracks) if bindings[row] else None
         radio_gate = tracker.config.gate_camera_radio_chi2 if bindings[row] else 0.0
         candidates.append(tracker.camera_candidates(*views[row], allowed, radio_gate))

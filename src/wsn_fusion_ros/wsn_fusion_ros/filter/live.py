@@ -35,6 +35,7 @@ from people_detector.detections import Box
 
 from .association import assign_detections
 from .camera import CameraModel
+from .camera_check import CameraPoseCheck
 from .image_tracks import BoxTracker
 from .motion import position, position_covariance
 from ..params import FusionConfig
@@ -66,6 +67,9 @@ class LiveFusion:
         self.wsn = {tag: TagTracker(wsn_config, None) for tag in config.tag_ids}
         self.fused = {tag: TagTracker(config, cameras, radio=self.wsn[tag])
                       for tag in config.tag_ids}
+        self.camera_checks = _camera_checks(config)
+        for tracker in self.fused.values():
+            tracker.camera_checks = self.camera_checks
         binding = config.camera is not None and config.camera.track_confirm_frames > 0
         self.box_trackers = ({spec.frame_id: BoxTracker(config.camera.track_max_gap)
                               for spec in config.cameras} if binding else {})  # for binding only
@@ -175,6 +179,8 @@ class LiveFusion:
             tracker.reset()
         for box_tracker in self.box_trackers.values():
             box_tracker.reset()
+        for check in self.camera_checks.values():
+            check.reset()
         self._queue.clear()
         self.stamps.reset()
         if self.registration:
@@ -259,6 +265,18 @@ class LiveFusion:
     def _moved(self, tags: Sequence[str], stamp: float) -> None:
         for tag in tags:
             self.last_applied[tag] = max(stamp, self.last_applied.get(tag, -math.inf))
+
+
+def _camera_checks(config: FusionConfig) -> dict[str, CameraPoseCheck]:
+    """A pose check per camera (module camera_check), where the settings ask for it: the pixel
+    measurement in sequential mode (the check's innovations are pixels)."""
+    camera = config.camera
+    if (camera is None or camera.pose_check_chi2 <= 0.0 or camera.measurement != "pixel"
+            or config.mode != "sequential"):
+        return {}
+    return {spec.frame_id: CameraPoseCheck(camera.pose_check_window, camera.pose_check_chi2,
+                                           camera.pose_check_stop_after)
+            for spec in config.cameras}
 
 
 def _pop(queue: list) -> tuple[float, int, object]:

@@ -23,6 +23,7 @@ from people_detector.detections import Box
 
 from . import ekf, integrity, lever_arm, motion
 from .camera import CameraModel
+from .camera_check import POSE_CHECK_GATE, CameraPoseCheck
 from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObservation, FrameBoxes,
                                  observe_frame, prepare_boxes)
 from .image_tracks import FrameTracks, TrackBinding
@@ -157,6 +158,8 @@ class TagTracker:
         # update and the range's variance (m^2); None after a (re)start
         self.last_innovation: tuple[float, float, float] | None = None
         self.camera_held_until = -math.inf
+        self.camera_checks: dict[str, CameraPoseCheck] = {}  # per camera, shared by the tags
+        self.stops_seen: dict[str, float] = {}  # per camera, the check's stop this filter undid
         self.bindings: dict[str, TrackBinding] = {}
 
     @property
@@ -210,6 +213,8 @@ class TagTracker:
         allowed = binding.allowed(tracks) if binding else None
         frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
         (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
+        if not self.check_camera(frame_id, twin):
+            return None
         candidates = self.camera_candidates(view, twin, allowed,
                                             self.config.gate_camera_radio_chi2)
         chosen = self._unambiguous_best(view.seen, candidates)
@@ -293,6 +298,31 @@ class TagTracker:
     def camera_gate(self, dof: int) -> float:
         """Chi-square gate for a camera measurement's degrees of freedom (same tail probability)."""
         return ekf.gate_for_dof(self.config.gate_camera_chi2, dof)
+
+    def check_camera(self, frame_id: str, twin: CameraView | None) -> bool:
+        """Feed the camera's pose check (module camera_check) the frame's box nearest the radio
+        twin's prediction, seen from the twin (`twin`, None: no twin yet), whether or not the
+        fused filter takes it, so that a camera whose boxes the gates refuse is seen too.
+        False when the check has stopped the camera; the first time a stop finds the filter,
+        it takes its twin's state: what the camera did to it is undone, not slowly forgotten."""
+        check = self.camera_checks.get(frame_id)
+        if check is None or twin is None or twin.seen.dof != 2:
+            return True
+        distances = np.where(twin.seen.problems == USABLE, twin.seen.distances, np.inf)
+        if len(distances) and distances.min() <= POSE_CHECK_GATE:
+            index = int(np.argmin(distances))
+            H = twin.seen.H
+            check.observe(twin.prior.stamp, twin.seen.innovations[index],
+                          H @ twin.prior.P @ H.T + twin.seen.R)
+        if check.in_use:
+            return True
+        self.counts["rejected_detections.camera_pose_suspect"] += 1
+        if self.stops_seen.get(frame_id) != check.stopped_at:
+            self.stops_seen[frame_id] = check.stopped_at
+            self.counts["camera_pose_resets"] += 1
+            self.x, self.P = self.errors.take(twin.prior.x, twin.prior.P, self.radio.errors)
+            self.stamp = twin.prior.stamp
+        return False
 
     def apply_camera(self, view: CameraView, index: int, distance_squared: float
                      ) -> Estimate | None:

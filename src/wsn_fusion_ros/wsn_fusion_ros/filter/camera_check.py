@@ -1,0 +1,69 @@
+"""Has a camera moved? Its boxes against the radio, over time.
+
+The box nearest a tag's radio twin in each frame (whether the fused filter takes it or the gates
+refuse it) is an innovation against the twin's prediction, y with covariance S = H P H^T + R
+(the twin never sees the camera, so it cannot follow a camera that has turned). With the camera where the params say, the whitened innovations
+e = L^-1 y (L L^T = S) have mean zero; a bumped camera shifts every box the same way. The check
+keeps an exponentially weighted mean of e over `window` seconds and tests it against what that
+mean would be by chance: T = n |mean|^2 with n the independent innovations in the window (the
+radio's errors last about CORRELATION_S, so a window holds at most window / CORRELATION_S of
+them), chi-square with 2 degrees of freedom. A camera whose T exceeds `chi2` is suspect until T
+falls below half of `chi2`; `stop_after` seconds suspect, it is not used until then.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+CORRELATION_S = 1.0  # s: how long the radio twin's position error lasts
+POSE_CHECK_GATE = 18.4  # chi-square, 2 dof, 99.99 %: a box farther from the radio is nobody's
+OK, SUSPECT, STOPPED = "ok", "suspect", "stopped"
+
+
+class CameraPoseCheck:
+    """The check of one camera (see the module docstring)."""
+
+    def __init__(self, window: float, chi2: float, stop_after: float) -> None:
+        self.window, self.chi2, self.stop_after = window, chi2, stop_after
+        self.mean = np.zeros(2)
+        self.offset_px = np.zeros(2)  # the same mean of the raw innovations, pixels
+        self.weight = 0.0  # exponentially weighted count of innovations in the window
+        self.stamp: float | None = None
+        self.suspect_since: float | None = None
+        self.stopped_at: float | None = None  # stamp of the latest stop
+        self.state = OK
+
+    def observe(self, stamp: float, innovation: np.ndarray, S: np.ndarray) -> None:
+        """Take one pixel innovation (2,) against the radio twin and its covariance S (2, 2)."""
+        white = np.linalg.solve(np.linalg.cholesky(S), innovation)
+        keep = 1.0 if self.stamp is None else math.exp(-max(stamp - self.stamp, 0.0) / self.window)
+        self.weight = keep * self.weight + 1.0
+        share = 1.0 / self.weight
+        self.mean += share * (white - self.mean)
+        self.offset_px += share * (innovation - self.offset_px)
+        self.stamp = stamp if self.stamp is None else max(stamp, self.stamp)
+        self._judge(self.stamp)
+
+    @property
+    def statistic(self) -> float:
+        """T = n |mean|^2 of the whitened innovations in the window."""
+        independent = min(self.weight, self.window / CORRELATION_S)
+        return float(independent * self.mean @ self.mean)
+
+    def _judge(self, stamp: float) -> None:
+        if self.statistic < 0.5 * self.chi2:  # agrees again (hysteresis: not on the edge)
+            self.state, self.suspect_since = OK, None
+        elif self.statistic > self.chi2 and self.state == OK:
+            self.state, self.suspect_since = SUSPECT, stamp
+        if self.state == SUSPECT and stamp - self.suspect_since >= self.stop_after:
+            self.state, self.stopped_at = STOPPED, stamp
+
+    @property
+    def in_use(self) -> bool:
+        """Whether the fused filters may use the camera."""
+        return self.state != STOPPED
+
+    def reset(self) -> None:
+        """Forget everything (the filters started again)."""
+        self.__init__(self.window, self.chi2, self.stop_after)
