@@ -1,8 +1,9 @@
 """Has a camera moved? Its boxes against the radio, over time.
 
-The box nearest a tag's radio twin in each frame (whether the fused filter takes it or the gates
-refuse it) is an innovation against the twin's prediction, y with covariance S = H P H^T + R
-(the twin never sees the camera, so it cannot follow a camera that has turned). With the camera where the params say, the whitened innovations
+In each frame, the one box near a tag's radio twin whose size fits a person at the twin's depth
+(none when two fit: among others, a wrong box would lend its offset) is an innovation against
+the twin's prediction, whether or not the fused filter takes it: y with covariance
+S = H P H^T + R (the twin never sees the camera, so it cannot follow a camera that has turned). With the camera where the params say, the whitened innovations
 e = L^-1 y (L L^T = S) have mean zero; a bumped camera shifts every box the same way. The check
 keeps an exponentially weighted mean of e over `window` seconds and tests it against what that
 mean would be by chance: T = n |mean|^2 with n the independent innovations in the window (the
@@ -18,6 +19,7 @@ import numpy as np
 
 CORRELATION_S = 1.0  # s: how long the radio twin's position error lasts
 POSE_CHECK_GATE = 18.4  # chi-square, 2 dof, 99.99 %: a box farther from the radio is nobody's
+POSE_CHECK_SIZE = 0.3  # |log(box height / a person's at the tag's depth)| of the tag's own box
 OK, SUSPECT, STOPPED = "ok", "suspect", "stopped"
 
 

@@ -23,7 +23,7 @@ from people_detector.detections import Box
 
 from . import ekf, integrity, lever_arm, motion
 from .camera import CameraModel
-from .camera_check import POSE_CHECK_GATE, CameraPoseCheck
+from .camera_check import POSE_CHECK_GATE, POSE_CHECK_SIZE, CameraPoseCheck
 from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObservation, FrameBoxes,
                                  observe_frame, prepare_boxes)
 from .image_tracks import FrameTracks, TrackBinding
@@ -308,9 +308,8 @@ class TagTracker:
         check = self.camera_checks.get(frame_id)
         if check is None or twin is None or twin.seen.dof != 2:
             return True
-        distances = np.where(twin.seen.problems == USABLE, twin.seen.distances, np.inf)
-        if len(distances) and distances.min() <= POSE_CHECK_GATE:
-            index = int(np.argmin(distances))
+        index = self._unmistakable_box(frame_id, twin)
+        if index is not None:
             H = twin.seen.H
             check.observe(twin.prior.stamp, twin.seen.innovations[index],
                           H @ twin.prior.P @ H.T + twin.seen.R)
@@ -323,6 +322,21 @@ class TagTracker:
             self.x, self.P = self.errors.take(twin.prior.x, twin.prior.P, self.radio.errors)
             self.stamp = twin.prior.stamp
         return False
+
+    def _unmistakable_box(self, frame_id: str, twin: CameraView) -> int | None:
+        """The one usable box near the radio twin's prediction (POSE_CHECK_GATE) whose height
+        fits a person at the twin's depth (within a factor exp(POSE_CHECK_SIZE)), or None when
+        there is none or more than one: a tag out of view, behind a wall, or among others must
+        not lend the check somebody else's box."""
+        seen, camera = twin.seen, self.cameras[frame_id]
+        body = np.array([twin.prior.x[0], twin.prior.x[2], self.config.camera.box_centre_height])
+        _, depth = camera.project(body)
+        if depth <= 0.0:
+            return None
+        expected = camera.focal_length * self.config.camera.person_height / depth
+        fits = ((seen.problems == USABLE) & (seen.distances <= POSE_CHECK_GATE)
+                & (np.abs(np.log(seen.frame.heights / expected)) <= POSE_CHECK_SIZE))
+        return int(np.flatnonzero(fits)[0]) if np.count_nonzero(fits) == 1 else None
 
     def apply_camera(self, view: CameraView, index: int, distance_squared: float
                      ) -> Estimate | None:
