@@ -7,10 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from filterpy.kalman import KalmanFilter, rts_smoother
 from scipy.spatial.transform import Rotation
 
 from wsn_fusion_ros.calibrate_camera import pose_difference
+from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.calibration.camera_pose import (BoxModel, Sighting, kabsch, ransac_pose,
                                                     refine_pose)
 from wsn_fusion_ros.filter.camera import CameraModel, look_at_orientation
@@ -131,6 +133,13 @@ def test_calibrate_camera_finds_the_crowd_camera_among_twelve_people(tmp_path):
     assert angle < 3.0 * np.linalg.norm(report["sigma_angles_deg"])
     assert report["inliers"] >= 300 and report["reprojection_rmse_px"] < 8.0
     assert (tmp_path / "pose_camera.png").stat().st_size > 10_000
+    site = yaml.safe_load((BAGS / "crowd.yaml").read_text())
+    site["fusion_node"]["ros__parameters"]["camera"].update(
+        yaml.safe_load((tmp_path / "pose.yaml").read_text())["fusion_node"]["ros__parameters"]["camera"])
+    (tmp_path / "site.yaml").write_text(yaml.safe_dump(site))
+    with_estimate = evaluate(BAGS / "crowd", tmp_path / "site.yaml", tmp_path / "estimated")
+    with_truth = evaluate(BAGS / "crowd", BAGS / "crowd.yaml", tmp_path / "true")
+    assert with_estimate["fused"]["rmse_2d"] <= 1.03 * with_truth["fused"]["rmse_2d"]
 
 
 def test_a_walk_along_the_optical_axis_is_refused_not_guessed(tmp_path):
