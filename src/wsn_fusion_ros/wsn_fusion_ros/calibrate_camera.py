@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from . import cli
 from .calibration.camera_pose import (BoxModel, PoseFit, Sighting, in_view, ransac_pose,
                                       refine_pose, track_in_image)
-from .evaluation import EvaluationError, check_anchors, load_bag, run_fusion, BagData
+from .evaluation import BagData, check_ranges, load_bag, run_fusion
 from .filter.camera import CameraModel
 from .filter.motion import position, position_covariance
 from .filter.smoother import rts_smooth
@@ -248,10 +248,7 @@ def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
     flat = load_params_file(params_file)
     config = radio_config(flat)
     data = load_bag(bag, config.tag_ids)
-    if not any(data.ranges.values()):
-        raise EvaluationError(f"{bag}: no sensor_msgs/Range messages on "
-                              f"{', '.join(f'tags/{t}/ranges' for t in config.tag_ids)}")
-    check_anchors(config, data)
+    check_ranges(bag, config, data)
     frames = sorted({frame_id for _, _, frame_id, _ in data.frames})
     names = {frame: camera_name_of(frame, flat, data.detection_topics) for frame in frames}
     if camera is not None:

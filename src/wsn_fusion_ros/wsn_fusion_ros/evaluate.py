@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import cli
-from .evaluation import (BagData, EvaluationError, box_owner_fractions, camera_models, check_anchors,
+from .evaluation import (BagData, EvaluationError, box_owner_fractions, camera_models, check_ranges,
                          load_bag, metrics, run_fusion, wrong_assignment_fraction, write_estimates)
 from .sim.identity import read_identity
 from .params import MODES, build_config, load_params_file
@@ -82,10 +82,7 @@ def _beside(bag: Path, suffix: str) -> Path:
 
 
 def _check(bag: Path, config, flat: dict, data: BagData) -> None:
-    if not any(data.ranges.values()):
-        raise EvaluationError(f"{bag}: no sensor_msgs/Range messages on "
-                              f"{', '.join(f'tags/{t}/ranges' for t in config.tag_ids)}")
-    check_anchors(config, data)
+    check_ranges(bag, config, data)
     if data.frames and config.camera is None and "camera.enabled" not in flat:
         raise EvaluationError("camera.position: bag has camera/detections but the params file has "
                               "no camera settings (or set camera.enabled: false)")

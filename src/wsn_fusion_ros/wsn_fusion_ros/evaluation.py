@@ -182,6 +182,15 @@ def estimates_from_poses(poses: Sequence[Any]) -> list[Estimate]:
     return estimates
 
 
+def check_ranges(bag: Path, config: FusionConfig, data: BagData) -> None:
+    """EvaluationError when the bag has no ranges of the tags, or ranges to anchors the
+    parameters do not know."""
+    if not any(data.ranges.values()):
+        raise EvaluationError(f"{bag}: no sensor_msgs/Range messages on "
+                              f"{', '.join(f'tags/{t}/ranges' for t in config.tag_ids)}")
+    check_anchors(config, data)
+
+
 def check_anchors(config: FusionConfig, data: BagData) -> None:
     """EvaluationError when the bag ranges to anchors the parameters do not know."""
     seen = {m.anchor_id for ranges in data.ranges.values() for m in ranges}

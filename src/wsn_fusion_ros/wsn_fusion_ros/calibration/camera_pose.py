@@ -14,7 +14,6 @@ is unknown. The pose is found in two steps:
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 

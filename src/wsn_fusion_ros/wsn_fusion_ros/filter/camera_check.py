@@ -1,14 +1,15 @@
 """Has a camera moved? Its boxes against the radio, over time.
 
 In each frame, the one box near a tag's radio twin whose size fits a person at the twin's depth
-(none when two fit: among others, a wrong box would lend its offset) is an innovation against
+(none when two fit: among others, a wrong box would lend its offset; none when the radio places
+the tag no better than a tenth of its distance from the camera) is an innovation against
 the twin's prediction, whether or not the fused filter takes it: y with covariance
 S = H P H^T + R (the twin never sees the camera, so it cannot follow a camera that has turned). With the camera where the params say, the whitened innovations
 e = L^-1 y (L L^T = S) have mean zero; a bumped camera shifts every box the same way. The check
 keeps an exponentially weighted mean of e over `window` seconds and tests it against what that
 mean would be by chance: T = n |mean|^2 with n the independent innovations in the window (the
-radio's errors last about CORRELATION_S, so a window holds at most window / CORRELATION_S of
-them), chi-square with 2 degrees of freedom. A camera whose T exceeds `chi2` is suspect until T
+radio's errors last about CORRELATION_S, so one per CORRELATION_S of the time the innovations
+span, at most window / CORRELATION_S), chi-square with 2 degrees of freedom. A camera whose T exceeds `chi2` is suspect until T
 falls below half of `chi2`; `stop_after` seconds suspect, it is not used until then.
 """
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 CORRELATION_S = 1.0  # s: how long the radio twin's position error lasts
 POSE_CHECK_GATE = 18.4  # chi-square, 2 dof, 99.99 %: a box farther from the radio is nobody's
 POSE_CHECK_SIZE = 0.3  # |log(box height / a person's at the tag's depth)| of the tag's own box
+POSE_CHECK_NEAR = 0.1  # radio sigma / depth beyond which the projection is too far from linear
 OK, SUSPECT, STOPPED = "ok", "suspect", "stopped"
 
 
@@ -31,6 +33,7 @@ class CameraPoseCheck:
         self.mean = np.zeros(2)
         self.offset_px = np.zeros(2)  # the same mean of the raw innovations, pixels
         self.weight = 0.0  # exponentially weighted count of innovations in the window
+        self.span = 0.0  # s, the same weighting of the time they span
         self.stamp: float | None = None
         self.suspect_since: float | None = None
         self.stopped_at: float | None = None  # stamp of the latest stop
@@ -39,8 +42,10 @@ class CameraPoseCheck:
     def observe(self, stamp: float, innovation: np.ndarray, S: np.ndarray) -> None:
         """Take one pixel innovation (2,) against the radio twin and its covariance S (2, 2)."""
         white = np.linalg.solve(np.linalg.cholesky(S), innovation)
-        keep = 1.0 if self.stamp is None else math.exp(-max(stamp - self.stamp, 0.0) / self.window)
+        step = 0.0 if self.stamp is None else max(stamp - self.stamp, 0.0)
+        keep = math.exp(-step / self.window)
         self.weight = keep * self.weight + 1.0
+        self.span = keep * self.span + step
         share = 1.0 / self.weight
         self.mean += share * (white - self.mean)
         self.offset_px += share * (innovation - self.offset_px)
@@ -49,8 +54,9 @@ class CameraPoseCheck:
 
     @property
     def statistic(self) -> float:
-        """T = n |mean|^2 of the whitened innovations in the window."""
-        independent = min(self.weight, self.window / CORRELATION_S)
+        """T = n |mean|^2 of the whitened innovations in the window: n of them independent,
+        one per CORRELATION_S of the time they span (at least one, at most all)."""
+        independent = min(self.weight, max(1.0, self.span / CORRELATION_S))
         return float(independent * self.mean @ self.mean)
 
     def _judge(self, stamp: float) -> None:

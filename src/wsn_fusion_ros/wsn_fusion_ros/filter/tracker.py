@@ -23,7 +23,7 @@ from people_detector.detections import Box
 
 from . import ekf, integrity, lever_arm, motion
 from .camera import CameraModel
-from .camera_check import POSE_CHECK_GATE, POSE_CHECK_SIZE, CameraPoseCheck
+from .camera_check import POSE_CHECK_GATE, POSE_CHECK_NEAR, POSE_CHECK_SIZE, CameraPoseCheck
 from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObservation, FrameBoxes,
                                  observe_frame, prepare_boxes)
 from .image_tracks import FrameTracks, TrackBinding
@@ -327,11 +327,17 @@ class TagTracker:
         """The one usable box near the radio twin's prediction (POSE_CHECK_GATE) whose height
         fits a person at the twin's depth (within a factor exp(POSE_CHECK_SIZE)), or None when
         there is none or more than one: a tag out of view, behind a wall, or among others must
-        not lend the check somebody else's box."""
+        not lend the check somebody else's box. None too when the radio and the tag's offset
+        from the body (sigma_tag_offset) place the body no better than POSE_CHECK_NEAR of its
+        distance from the camera: so near, the projection is too far from linear for S to
+        describe the innovation, and a carry offset shared by people walking one way (through a
+        door) would read as a turned camera."""
         seen, camera = twin.seen, self.cameras[frame_id]
         body = np.array([twin.prior.x[0], twin.prior.x[2], self.config.camera.box_centre_height])
         _, depth = camera.project(body)
-        if depth <= 0.0:
+        spread = math.sqrt(np.linalg.eigvalsh(motion.position_covariance(twin.prior.P))[-1]
+                           + self.config.camera.sigma_tag_offset**2)
+        if depth <= 0.0 or spread > POSE_CHECK_NEAR * depth:
             return None
         expected = camera.focal_length * self.config.camera.person_height / depth
         fits = ((seen.problems == USABLE) & (seen.distances <= POSE_CHECK_GATE)
