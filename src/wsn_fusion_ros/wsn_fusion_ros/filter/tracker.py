@@ -329,15 +329,18 @@ class TagTracker:
         there is none or more than one: a tag out of view, behind a wall, or among others must
         not lend the check somebody else's box. None too when the radio and the tag's offset
         from the body (sigma_tag_offset) place the body no better than POSE_CHECK_NEAR of its
-        distance from the camera: so near, the projection is too far from linear for S to
-        describe the innovation, and a carry offset shared by people walking one way (through a
-        door) would read as a turned camera."""
+        distance from the camera (so near, the projection is too far from linear for S to
+        describe the innovation), or when that offset spans more pixels than a box centre's
+        error (sigma_pixels): people walking one way, through a door, share a carry offset that
+        would read as a turned camera."""
         seen, camera = twin.seen, self.cameras[frame_id]
         body = np.array([twin.prior.x[0], twin.prior.x[2], self.config.camera.box_centre_height])
         _, depth = camera.project(body)
+        settings = self.config.camera
         spread = math.sqrt(np.linalg.eigvalsh(motion.position_covariance(twin.prior.P))[-1]
-                           + self.config.camera.sigma_tag_offset**2)
-        if depth <= 0.0 or spread > POSE_CHECK_NEAR * depth:
+                           + settings.sigma_tag_offset**2)
+        if (depth <= 0.0 or spread > POSE_CHECK_NEAR * depth
+                or camera.focal_length * settings.sigma_tag_offset > settings.sigma_pixels * depth):
             return None
         expected = camera.focal_length * self.config.camera.person_height / depth
         fits = ((seen.problems == USABLE) & (seen.distances <= POSE_CHECK_GATE)
