@@ -1,5 +1,6 @@
 """Camera pose from a tagged walk: the core (calibration.camera_pose), the smoother it uses, and
 the `calibrate_camera` command on the bundled bags."""
+import dataclasses
 import json
 import subprocess
 import sys
@@ -11,10 +12,10 @@ import yaml
 from filterpy.kalman import KalmanFilter, rts_smoother
 from scipy.spatial.transform import Rotation
 
-from wsn_fusion_ros.calibrate_camera import pose_difference
+from wsn_fusion_ros.calibrate_camera import CalibrationError, MeasurementSettings, check_fit, pose_difference
 from wsn_fusion_ros.evaluate import evaluate
-from wsn_fusion_ros.calibration.camera_pose import (BoxModel, Sighting, kabsch, ransac_pose,
-                                                    refine_pose)
+from wsn_fusion_ros.calibration.camera_pose import (BoxModel, PoseFit, Sighting, kabsch,
+                                                    ransac_pose, refine_pose)
 from wsn_fusion_ros.filter.camera import CameraModel, look_at_orientation
 from wsn_fusion_ros.filter.motion import process_noise, transition_matrix
 from wsn_fusion_ros.filter.smoother import rts_smooth
@@ -153,3 +154,12 @@ def test_an_unknown_camera_is_a_one_line_error(tmp_path):
     done = _calibrate("crowd", tmp_path / "pose.yaml", "--camera", "door_9")
     assert done.returncode == 2
     assert "--camera door_9: the bag has no detections of it" in done.stderr
+
+
+def test_a_pose_whose_boxes_do_not_fit_is_refused_however_certain_it_looks():
+    settings = MeasurementSettings.from_params({"camera.sigma_pixels": 4.0})
+    fit = PoseFit(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.eye(6) * 1e-6, 4000, 24.5,
+                  [], np.zeros((1, 2)))
+    with pytest.raises(CalibrationError, match="fit no pose the radio allows"):
+        check_fit("camera_optical", fit, settings)  # tram_stop: 45 tags, most out of view
+    check_fit("camera_optical", dataclasses.replace(fit, reprojection_rmse=5.0), settings)

@@ -36,6 +36,7 @@ MIN_INLIERS = 30  # sightings that agree with the pose, below which the walk say
 MAX_SIGMA_POSITION = 1.0  # m: a pose less certain than this (1 sigma) is refused as a guess
 MAX_SIGMA_ANGLE_DEG = 5.0  # degrees
 FIXED_LEVER_ARM_M = 1e-3  # m: the prior that holds a lever arm the params do not learn
+MAX_RMSE_SIGMAS = 1.5  # box residuals beyond 1.5 box noises: the pose does not explain them
 GATE_SIGMAS = 3.0  # RANSAC agreement gate, in standard deviations of the projected tag
 
 
@@ -151,7 +152,7 @@ def calibrate(camera_frame: str, data: BagData, tracks: dict[str, list[Estimate]
     sightings = [sightings[i] for i in in_view(lens.K, first[0], first[1], sightings,
                                                 settings.person_height)]
     fit = refine_pose(lens.K, sightings, first[0], first[1], box_model(settings))
-    _check(camera_frame, fit)
+    check_fit(camera_frame, fit, settings)
     return fit, sightings
 
 
@@ -178,10 +179,17 @@ def _gates(lens: CameraModel, sightings: list[Sighting], settings: MeasurementSe
     return GATE_SIGMAS * np.hypot(settings.sigma_pixels, lens.focal_length * sigma_xy / depth)
 
 
-def _check(camera_frame: str, fit: PoseFit) -> None:
+def check_fit(camera_frame: str, fit: PoseFit, settings: MeasurementSettings) -> None:
+    """CalibrationError when a fit does not determine the pose: too few frames agree, the
+    boxes do not fit it, or its sigma is beyond what a pose is worth."""
     if fit.inliers < MIN_INLIERS:
         raise CalibrationError(f"{camera_frame}: only {fit.inliers} frames agree with the pose; "
                                f"at least {MIN_INLIERS} are needed")
+    if fit.reprojection_rmse > MAX_RMSE_SIGMAS * settings.sigma_pixels:
+        raise CalibrationError(
+            f"{camera_frame}: the boxes fit no pose the radio allows (reprojection RMSE "
+            f"{fit.reprojection_rmse:.1f} px against sigma_pixels {settings.sigma_pixels:g}; "
+            "many tags out of view among many people?)")
     position, angles = fit.sigma_position.max(), fit.sigma_angles_deg.max()
     if not (position <= MAX_SIGMA_POSITION and angles <= MAX_SIGMA_ANGLE_DEG):
         raise CalibrationError(

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, linear_sum_assignment
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.spatial.transform import Rotation
 
@@ -34,6 +34,7 @@ RIGID_DRAWS = 20  # triples drawn per hypothesis kept: most are no rigid motion
 RIGID_TOLERANCE, RIGID_SLACK_M = 0.2, 0.8
 HEIGHT_GATE = 0.4  # |log(box height / the height a person at the depth would have)| that agrees
 INLIER_CHI2 = 11.8  # 2 dof, 99.7 %: a box this close (whitened) is the tag's
+OUTSIDE = 1e12  # assignment cost of a pair beyond the gate
 REFINE_PASSES = 4
 MIN_USED = 6  # sightings below which the pose is not fitted
 ROBUST_SCALE = 2.0  # whitened residual beyond which soft-L1 turns linear
@@ -269,6 +270,10 @@ class Problem:
         self.covariances = np.array([s.covariance for s in sightings])
         self.radio_whiteners = np.linalg.inv(np.linalg.cholesky(self.covariances[:, :2, :2]))
         self.globals = LEVER_ARMS + 2 * len(self.tags)
+        by_stamp: dict[float, list[int]] = {}
+        for i, s in enumerate(sightings):  # the sightings of one frame share its boxes
+            by_stamp.setdefault(s.stamp, []).append(i)
+        self.frames = list(by_stamp.values())
 
     def initial(self, world_from_optical: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """Parameters at a pose, no lever arms, the radio taken as it is."""
@@ -291,16 +296,21 @@ class Problem:
         return 0.5 * (feet_px + head_px), np.minimum(feet_z, head_z), 0.5 * (J_feet + J_head)
 
     def associate(self, params: np.ndarray) -> list[int | None]:
-        """Per sighting the box nearest to the tag's prediction from the radio, whitened by
-        S = J P J^T + sigma_px^2 I, within INLIER_CHI2."""
+        """Per sighting the box that is the tag's, or None: in each frame the assignment of
+        boxes to the tags seen then of least total squared distance (whitened by
+        S = J P J^T + sigma_px^2 I), a box to one tag at most, no pair beyond INLIER_CHI2."""
         predicted, depth, J = self.predict(params, radio_error=False)
         S = J @ self.covariances @ np.swapaxes(J, 1, 2) + self.model.sigma_pixels**2 * np.eye(2)
         whiteners = np.linalg.inv(np.linalg.cholesky(S))
-        chosen = []
-        for s, expected, lam, W in zip(self.sightings, predicted, depth, whiteners):
-            d2 = np.sum(((s.pixels - expected) @ W.T) ** 2, axis=1) if lam > 0 else np.array([np.inf])
-            k = int(np.argmin(d2))
-            chosen.append(k if d2[k] < INLIER_CHI2 else None)
+        chosen: list[int | None] = [None] * len(self.sightings)
+        for rows in self.frames:
+            cost = np.array([np.sum(((self.sightings[i].pixels - predicted[i]) @ whiteners[i].T)**2,
+                                    axis=1) if depth[i] > 0 else
+                             np.full(len(self.sightings[i].pixels), np.inf) for i in rows])
+            cost = np.where(cost < INLIER_CHI2, cost, OUTSIDE)
+            for r, k in zip(*linear_sum_assignment(cost)):
+                if cost[r, k] < OUTSIDE:
+                    chosen[rows[r]] = int(k)
         return chosen
 
     def residuals(self, chosen: list[int | None]):
