@@ -23,19 +23,20 @@ def test_zero_mean_innovations_never_raise_the_check():
     S = np.diag([100.0, 64.0])
     states = set()
     for k in range(15 * 120):  # two minutes at 15 Hz
-        check.observe(k / 15.0, rng.multivariate_normal(np.zeros(2), S), S)
+        innovation = rng.multivariate_normal(np.zeros(2), S)
+        check.observe(k / 15.0, innovation, innovation / np.sqrt(np.diag(S)))
         states.add(check.state)
     assert states == {OK}
 
 
 def test_a_steady_offset_is_suspect_then_stopped_and_forgiven_when_it_goes():
     check, rng = CameraPoseCheck(5.0, 9.2, 2.0), np.random.default_rng(2)
-    S = np.eye(2) * 100.0
     seen = {}
     for k in range(15 * 40):
         t = k / 15.0
         offset = np.array([20.0, 0.0]) if 5.0 <= t < 20.0 else np.zeros(2)
-        check.observe(t, offset + rng.normal(0.0, 10.0, 2), S)
+        innovation = offset + rng.normal(0.0, 10.0, 2)  # pixels, S = 100 I
+        check.observe(t, innovation, innovation / 10.0)
         seen.setdefault(check.state, t)
     assert 5.0 < seen[SUSPECT] < 15.0
     assert seen[STOPPED] == pytest.approx(seen[SUSPECT] + 2.0, abs=0.1)
@@ -112,7 +113,7 @@ def test_a_camera_turned_3_degrees_mid_bag_is_flagged_within_10_s(axis, monkeypa
 def test_the_node_reports_a_stopped_camera_as_a_warning():
     check = CameraPoseCheck(5.0, 9.2, 0.0)
     for k in range(60):
-        check.observe(k / 15.0, np.array([40.0, 0.0]), np.eye(2) * 100.0)
+        check.observe(k / 15.0, np.array([40.0, 0.0]), np.array([4.0, 0.0]))
     status = camera_check_status("fusion_node", "camera_optical", check)
     values = {kv.key: kv.value for kv in status.values}
     assert status.level == DiagnosticStatus.WARN and status.hardware_id == "camera_optical"

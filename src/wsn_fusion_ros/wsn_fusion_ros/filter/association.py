@@ -18,7 +18,7 @@ from people_detector.detections import Box
 from . import ekf, integrity
 from .camera_measurement import prepare_boxes
 from .image_tracks import FrameTracks
-from .tracker import Estimate, TagTracker, observe_frame_of
+from .tracker import Estimate, TagTracker, feed_pose_check, observe_frame_of
 
 OUTSIDE_GATE = 1e12
 
@@ -43,8 +43,9 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     gated: list[set[int]] = []  # per row, the columns inside the tag's gate
     candidates = []
     bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
+    feed_pose_check([tracker for _, tracker in active], [twin for _, twin in views], frame_id)
     for row, (_, tracker) in enumerate(active):
-        if not tracker.check_camera(frame_id, views[row][1]):
+        if tracker.camera_stopped(frame_id, views[row][1]):
             candidates.append(None)  # the camera's pose check stopped it: outside every gate
             gated.append(set())
             continue

@@ -39,9 +39,9 @@ class CameraPoseCheck:
         self.stopped_at: float | None = None  # stamp of the latest stop
         self.state = OK
 
-    def observe(self, stamp: float, innovation: np.ndarray, S: np.ndarray) -> None:
-        """Take one pixel innovation (2,) against the radio twin and its covariance S (2, 2)."""
-        white = np.linalg.solve(np.linalg.cholesky(S), innovation)
+    def observe(self, stamp: float, innovation: np.ndarray, white: np.ndarray) -> None:
+        """Take one pixel innovation (2,) against the radio twin and the same whitened,
+        L^-1 y with L L^T = S its covariance."""
         step = 0.0 if self.stamp is None else max(stamp - self.stamp, 0.0)
         keep = math.exp(-step / self.window)
         self.weight = keep * self.weight + 1.0

@@ -213,7 +213,8 @@ class TagTracker:
         allowed = binding.allowed(tracks) if binding else None
         frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
         (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
-        if not self.check_camera(frame_id, twin):
+        feed_pose_check([self], [twin], frame_id)
+        if self.camera_stopped(frame_id, twin):
             return None
         candidates = self.camera_candidates(view, twin, allowed,
                                             self.config.gate_camera_radio_chi2)
@@ -299,53 +300,20 @@ class TagTracker:
         """Chi-square gate for a camera measurement's degrees of freedom (same tail probability)."""
         return ekf.gate_for_dof(self.config.gate_camera_chi2, dof)
 
-    def check_camera(self, frame_id: str, twin: CameraView | None) -> bool:
-        """Feed the camera's pose check (module camera_check) the frame's box nearest the radio
-        twin's prediction, seen from the twin (`twin`, None: no twin yet), whether or not the
-        fused filter takes it, so that a camera whose boxes the gates refuse is seen too.
-        False when the check has stopped the camera; the first time a stop finds the filter,
-        it takes its twin's state: what the camera did to it is undone, not slowly forgotten."""
+    def camera_stopped(self, frame_id: str, twin: CameraView | None) -> bool:
+        """Whether the camera's pose check (module camera_check, fed by feed_pose_check) has
+        stopped the camera; the first time a stop finds the filter, it takes its twin's state:
+        what the camera did to it is undone, not slowly forgotten."""
         check = self.camera_checks.get(frame_id)
-        if check is None or twin is None or twin.seen.dof != 2:
-            return True
-        index = self._unmistakable_box(frame_id, twin)
-        if index is not None:
-            H = twin.seen.H
-            check.observe(twin.prior.stamp, twin.seen.innovations[index],
-                          H @ twin.prior.P @ H.T + twin.seen.R)
-        if check.in_use:
-            return True
+        if check is None or check.in_use or twin is None:
+            return False
         self.counts["rejected_detections.camera_pose_suspect"] += 1
         if self.stops_seen.get(frame_id) != check.stopped_at:
             self.stops_seen[frame_id] = check.stopped_at
             self.counts["camera_pose_resets"] += 1
             self.x, self.P = self.errors.take(twin.prior.x, twin.prior.P, self.radio.errors)
             self.stamp = twin.prior.stamp
-        return False
-
-    def _unmistakable_box(self, frame_id: str, twin: CameraView) -> int | None:
-        """The one usable box near the radio twin's prediction (POSE_CHECK_GATE) whose height
-        fits a person at the twin's depth (within a factor exp(POSE_CHECK_SIZE)), or None when
-        there is none or more than one: a tag out of view, behind a wall, or among others must
-        not lend the check somebody else's box. None too when the radio and the tag's offset
-        from the body (sigma_tag_offset) place the body no better than POSE_CHECK_NEAR of its
-        distance from the camera (so near, the projection is too far from linear for S to
-        describe the innovation), or when that offset spans more pixels than a box centre's
-        error (sigma_pixels): people walking one way, through a door, share a carry offset that
-        would read as a turned camera."""
-        seen, camera = twin.seen, self.cameras[frame_id]
-        body = np.array([twin.prior.x[0], twin.prior.x[2], self.config.camera.box_centre_height])
-        _, depth = camera.project(body)
-        settings = self.config.camera
-        spread = math.sqrt(np.linalg.eigvalsh(motion.position_covariance(twin.prior.P))[-1]
-                           + settings.sigma_tag_offset**2)
-        if (depth <= 0.0 or spread > POSE_CHECK_NEAR * depth
-                or camera.focal_length * settings.sigma_tag_offset > settings.sigma_pixels * depth):
-            return None
-        expected = camera.focal_length * self.config.camera.person_height / depth
-        fits = ((seen.problems == USABLE) & (seen.distances <= POSE_CHECK_GATE)
-                & (np.abs(np.log(seen.frame.heights / expected)) <= POSE_CHECK_SIZE))
-        return int(np.flatnonzero(fits)[0]) if np.count_nonzero(fits) == 1 else None
+        return True
 
     def apply_camera(self, view: CameraView, index: int, distance_squared: float
                      ) -> Estimate | None:
@@ -584,6 +552,54 @@ def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id
         for k, view in zip(guarded, views([trackers[k].radio for k in guarded], None)):
             twins[k] = view
     return list(zip(fused, twins))
+
+
+def feed_pose_check(trackers: Sequence[TagTracker], twins: Sequence[CameraView | None],
+                    frame_id: str) -> None:
+    """Feed the camera's pose check (module camera_check) each tag's unmistakable box of a frame,
+    seen from its radio twin (`twins`, None: no twin yet), whether or not the fused filter takes
+    it, so that a camera whose boxes the gates refuse is seen too; all tags at once.
+
+    A tag's box is the one usable box near its twin's prediction (POSE_CHECK_GATE) whose height
+    fits a person at the twin's depth (within a factor exp(POSE_CHECK_SIZE)); none when there is
+    none or more than one (a tag out of view, behind a wall, or among others must not lend the
+    check somebody else's box). None either when the radio and the tag's offset from the body
+    (sigma_tag_offset) place the body no better than POSE_CHECK_NEAR of its distance from the
+    camera (so near, the projection is too far from linear for S to describe the innovation),
+    or when that offset spans more pixels than a box centre's error (sigma_pixels): people
+    walking one way, through a door, share a carry offset that would read as a turned camera."""
+    check = trackers[0].camera_checks.get(frame_id) if trackers else None
+    seen = [twin for twin in twins if twin is not None]
+    if check is None or not seen or seen[0].seen.dof != 2:
+        return
+    camera, settings = trackers[0].cameras[frame_id], trackers[0].config.camera
+    states = np.stack([twin.prior.x for twin in seen])
+    P = np.stack([twin.prior.P for twin in seen])
+    body = np.column_stack([states[:, 0], states[:, 2], np.full(len(seen), settings.box_centre_height)])
+    _, depth = camera.project(body)
+    a, b, d = P[:, 0, 0], P[:, 0, 2], P[:, 2, 2]
+    widest = 0.5 * (a + d) + np.sqrt(0.25 * (a - d) ** 2 + b**2)  # the position's largest variance
+    f, offset = camera.focal_length, settings.sigma_tag_offset
+    usable = ((depth > 0.0) & (np.sqrt(widest + offset**2) <= POSE_CHECK_NEAR * depth)
+              & (f * offset <= settings.sigma_pixels * depth))
+    if not usable.any():
+        return
+    expected = f * settings.person_height / np.where(usable, depth, 1.0)
+    heights = seen[0].seen.frame.heights
+    fits = ((np.stack([twin.seen.problems for twin in seen]) == USABLE)
+            & (np.stack([twin.seen.distances for twin in seen]) <= POSE_CHECK_GATE)
+            & (np.abs(np.log(heights[None, :] / expected[:, None])) <= POSE_CHECK_SIZE)
+            & usable[:, None])
+    rows = np.flatnonzero(fits.sum(axis=1) == 1)
+    if not len(rows):
+        return
+    boxes = np.argmax(fits[rows], axis=1)
+    innovations = np.stack([seen[r].seen.innovations[k] for r, k in zip(rows, boxes)])
+    H = np.stack([seen[r].seen.H for r in rows])
+    S = H @ P[rows] @ np.swapaxes(H, 1, 2) + np.stack([seen[r].seen.R for r in rows])
+    white = np.linalg.solve(np.linalg.cholesky(S), innovations[:, :, None])[:, :, 0]
+    for r, innovation, whitened in zip(rows, innovations, white):
+        check.observe(seen[r].prior.stamp, innovation, whitened)
 
 
 def _predicted_together(filters: Sequence[TagTracker], stamp: float
