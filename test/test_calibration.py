@@ -12,7 +12,8 @@ import yaml
 from filterpy.kalman import KalmanFilter, rts_smoother
 from scipy.spatial.transform import Rotation
 
-from wsn_fusion_ros.calibrate_camera import CalibrationError, MeasurementSettings, check_fit, pose_difference
+from wsn_fusion_ros.calibrate_camera import (CalibrationError, camera_settings, check_fit,
+                                             pose_difference)
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.calibration.camera_pose import (BoxModel, PoseFit, Sighting, kabsch,
                                                     ransac_pose, refine_pose)
@@ -157,9 +158,21 @@ def test_an_unknown_camera_is_a_one_line_error(tmp_path):
 
 
 def test_a_pose_whose_boxes_do_not_fit_is_refused_however_certain_it_looks():
-    settings = MeasurementSettings.from_params({"camera.sigma_pixels": 4.0})
+    settings = camera_settings(load_params_file(BAGS / "crowd.yaml") | {"camera.sigma_pixels": 4.0})
     fit = PoseFit(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.eye(6) * 1e-6, 4000, 24.5,
                   [], np.zeros((1, 2)))
     with pytest.raises(CalibrationError, match="fit no pose the radio allows"):
         check_fit("camera_optical", fit, settings)  # tram_stop: 45 tags, most out of view
     check_fit("camera_optical", dataclasses.replace(fit, reprojection_rmse=5.0), settings)
+
+
+def test_a_bad_detector_setting_stops_with_one_line_before_the_bag_is_read(tmp_path):
+    site = yaml.safe_load((BAGS / "crowd.yaml").read_text())
+    site["fusion_node"]["ros__parameters"]["camera"]["sigma_pixels"] = -1.0
+    (tmp_path / "site.yaml").write_text(yaml.safe_dump(site))
+    done = subprocess.run([sys.executable, "-m", "wsn_fusion_ros.calibrate_camera",
+                           str(tmp_path / "no_such_bag"), "--params-file", str(tmp_path / "site.yaml"),
+                           "--output", str(tmp_path / "pose.yaml")],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert "camera.sigma_pixels" in done.stderr and len(done.stderr.splitlines()) == 1

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,8 @@ from .filter.motion import position, position_covariance
 from .filter.smoother import rts_smooth
 from .filter.lever_arm import LeverArm
 from .filter.tracker import Estimate
-from .params import MAIN_CAMERA, NODE_NAME, SPECS, FusionConfig, build_config, load_params_file
+from .params import (CAMERA_POSE_KEYS, MAIN_CAMERA, NODE_NAME, SPECS, CameraConfig, FusionConfig,
+                     build_config, load_params_file)
 from .plots import overlay_plot
 
 PROG = "calibrate_camera"
@@ -44,35 +44,21 @@ class CalibrationError(RuntimeError):
     """The walk cannot determine the camera's pose (one-line reason)."""
 
 
-@dataclass(frozen=True)
-class MeasurementSettings:
-    """The camera settings that describe people and the detector (never the pose)."""
-
-    min_score: float
-    person_height: float  # m
-    box_centre_height: float  # m
-    box_centre_bias: tuple[float, float]  # box heights
-    sigma_pixels: float
-    sigma_tag_offset: float  # m
-    lever_arm_sway: float  # m
-    lever_arm_sigma: float  # m
-
-    @classmethod
-    def from_params(cls, flat: dict) -> "MeasurementSettings":
-        """The file's camera.* values where given, the schema's defaults otherwise."""
-        def value(key: str):
-            return flat.get(f"camera.{key}", SPECS[f"camera.{key}"].default)
-        return cls(*(value(k) for k in ("min_score", "person_height", "box_centre_height")),
-                   tuple(value("box_centre_bias")),
-                   *(value(k) for k in ("sigma_pixels", "sigma_tag_offset", "lever_arm_sway",
-                                        "lever_arm_sigma")))
-
-
 def radio_config(flat: dict) -> FusionConfig:
     """The params' ranges-only config: anchors, tags and range settings; any camera pose ignored."""
     ranges_only = {k: v for k, v in flat.items()
                    if not k.startswith(("camera.", "cameras.", "registration."))}
     return build_config(ranges_only, require_camera=False)
+
+
+def camera_settings(flat: dict) -> CameraConfig:
+    """The params' camera.* settings that describe people and the detector, validated as
+    fusion_node validates them, the schema's defaults where not given; never a pose (that is
+    what is estimated)."""
+    measurement = {k: v for k, v in flat.items()
+                   if not k.startswith(("camera.", "cameras.", "registration."))
+                   or (k.startswith("camera.") and k.split(".", 1)[1] not in CAMERA_POSE_KEYS)}
+    return build_config({**measurement, "camera.enabled": True}, require_camera=False).camera
 
 
 def wsn_tracks(config: FusionConfig, data: BagData) -> dict[str, list[Estimate]]:
@@ -90,9 +76,13 @@ def track_at(estimates: list[Estimate], stamps: np.ndarray) -> tuple[np.ndarray,
     covariances = np.array([e.P[:4, :4] for e in estimates])
     after = np.clip(np.searchsorted(times, stamps), 1, len(times) - 1)
     before = after - 1
-    weight = np.clip((stamps - times[before]) / np.maximum(times[after] - times[before], 1e-9), 0, 1)
-    x = (1 - weight)[:, None] * states[before] + weight[:, None] * states[after]
-    P = (1 - weight)[:, None, None] * covariances[before] + weight[:, None, None] * covariances[after]
+    span = np.maximum(times[after] - times[before], 1e-9)
+    weight = np.clip((stamps - times[before]) / span, 0.0, 1.0)
+
+    def between(values: np.ndarray) -> np.ndarray:
+        w = weight.reshape(-1, *([1] * (values.ndim - 1)))
+        return (1.0 - w) * values[before] + w * values[after]
+    x, P = between(states), between(covariances)
     bad = ((stamps - times[before] > MAX_GAP_S) | (times[after] - stamps > MAX_GAP_S)
            | (stamps < times[0] + SETTLE_S) | (stamps > times[-1]))
     x[bad] = np.nan
@@ -100,7 +90,7 @@ def track_at(estimates: list[Estimate], stamps: np.ndarray) -> tuple[np.ndarray,
 
 
 def sightings_of(camera_frame: str, data: BagData, tracks: dict[str, list[Estimate]],
-                 lens: CameraModel, settings: MeasurementSettings) -> list[Sighting]:
+                 lens: CameraModel, settings: CameraConfig) -> list[Sighting]:
     """One Sighting per (frame of the camera with a usable box, tag with a track then). The
     tag's spread around its carrier's body: lever_arm_sway while walking (the arm itself is
     fitted), sigma_tag_offset standing (the arm's direction is unknown)."""
@@ -133,7 +123,7 @@ def sightings_of(camera_frame: str, data: BagData, tracks: dict[str, list[Estima
 
 
 def calibrate(camera_frame: str, data: BagData, tracks: dict[str, list[Estimate]],
-              settings: MeasurementSettings, seed: int = 0) -> tuple[PoseFit, list[Sighting]]:
+              settings: CameraConfig, seed: int = 0) -> tuple[PoseFit, list[Sighting]]:
     """The pose of the camera whose detections carry `camera_frame`; CalibrationError when the
     walk does not determine it."""
     if camera_frame not in data.camera_infos:
@@ -144,8 +134,8 @@ def calibrate(camera_frame: str, data: BagData, tracks: dict[str, list[Estimate]
     if len(sightings) < MIN_INLIERS:
         raise CalibrationError(f"{camera_frame}: {len(sightings)} frames with boxes while a tag "
                                f"is tracked; at least {MIN_INLIERS} are needed")
-    first = ransac_pose(lens.K, sightings, settings.person_height, _gates(lens, sightings, settings),
-                        np.random.default_rng(seed))
+    first = ransac_pose(lens.K, sightings, settings.person_height,
+                        _gates(lens, sightings, settings), np.random.default_rng(seed))
     if first is None or first[2] < MIN_INLIERS:
         raise CalibrationError(f"{camera_frame}: no pose agrees with {MIN_INLIERS} frames "
                                "(is the tag in this camera's view?)")
@@ -162,14 +152,14 @@ def _lens(data: BagData, camera_frame: str) -> CameraModel:
     return CameraModel.from_pose(K, D, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 
 
-def box_model(settings: MeasurementSettings) -> BoxModel:
+def box_model(settings: CameraConfig) -> BoxModel:
     """How boxes are taken: the params' person and detector, and the fused filter's prior on
     the lever arm (lever_arm_sigma 0, not learned there: held at zero here)."""
     return BoxModel(settings.person_height, settings.sigma_pixels,
                     max(settings.lever_arm_sigma, FIXED_LEVER_ARM_M))
 
 
-def _gates(lens: CameraModel, sightings: list[Sighting], settings: MeasurementSettings
+def _gates(lens: CameraModel, sightings: list[Sighting], settings: CameraConfig
            ) -> np.ndarray:
     """RANSAC gate per sighting (pixels): GATE_SIGMAS of the box noise and of the radio's
     position error seen at the depth the box height implies."""
@@ -179,7 +169,7 @@ def _gates(lens: CameraModel, sightings: list[Sighting], settings: MeasurementSe
     return GATE_SIGMAS * np.hypot(settings.sigma_pixels, lens.focal_length * sigma_xy / depth)
 
 
-def check_fit(camera_frame: str, fit: PoseFit, settings: MeasurementSettings) -> None:
+def check_fit(camera_frame: str, fit: PoseFit, settings: CameraConfig) -> None:
     """CalibrationError when a fit does not determine the pose: too few frames agree, the
     boxes do not fit it, or its sigma is beyond what a pose is worth."""
     if fit.inliers < MIN_INLIERS:
@@ -226,7 +216,8 @@ def params_pose(camera_name: str, flat: dict) -> tuple[list, list] | None:
 def report(fit: PoseFit, sightings: list[Sighting], given: tuple[list, list] | None) -> dict:
     """What the fit says, as JSON-ready values; against the params' own pose where given."""
     result = {
-        "position": fit.position.round(4).tolist(), "orientation": fit.orientation.round(6).tolist(),
+        "position": fit.position.round(4).tolist(),
+        "orientation": fit.orientation.round(6).tolist(),
         "sigma_position_m": fit.sigma_position.round(4).tolist(),
         "sigma_angles_deg": fit.sigma_angles_deg.round(3).tolist(),
         "covariance": fit.covariance.tolist(), "inliers": fit.inliers, "sightings": len(sightings),
@@ -254,7 +245,7 @@ def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
     the params fragment to `output`, `<output stem>.json` and a plot per camera beside it.
     Returns the JSON report; CalibrationError when no camera could be calibrated."""
     flat = load_params_file(params_file)
-    config = radio_config(flat)
+    config, settings = radio_config(flat), camera_settings(flat)
     data = load_bag(bag, config.tag_ids)
     check_ranges(bag, config, data)
     frames = sorted({frame_id for _, _, frame_id, _ in data.frames})
@@ -265,9 +256,9 @@ def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
             raise CalibrationError(f"--camera {camera}: the bag has no detections of it (it has "
                                    f"{', '.join(f'{names[f]} ({f})' for f in names) or 'none'})")
     if not frames:
-        raise CalibrationError(f"{bag}: no detections (sensor_msgs/PointCloud2 <camera>/detections)")
+        raise CalibrationError(f"{bag}: no detections "
+                               "(sensor_msgs/PointCloud2 <camera>/detections)")
     tracks = wsn_tracks(config, data)
-    settings = MeasurementSettings.from_params(flat)
     body, cameras, refused = {}, {}, {}
     for frame in frames:
         try:
@@ -291,7 +282,7 @@ def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
 
 
 def _plot(path: Path, data: BagData, frame: str, fit: PoseFit, sightings: list[Sighting],
-          settings: MeasurementSettings, title: str) -> None:
+          settings: CameraConfig, title: str) -> None:
     lens = _lens(data, frame)
     boxes = np.concatenate([s.pixels for s in sightings])
     taken = np.array([s.pixels[k] for s, k in zip(sightings, fit.chosen) if k is not None])

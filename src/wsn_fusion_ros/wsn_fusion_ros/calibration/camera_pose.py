@@ -1,16 +1,17 @@
 """A camera's pose in the map from a tagged walk: radio positions against person boxes.
 
-Each `Sighting` is one camera frame at which the radio knows a tag's body centre (a world point
-with its covariance); the frame's boxes are candidates, and which of them (if any) is the tag's
-is unknown. The pose is found in two steps:
-1. `ransac_pose`: hypotheses from three sightings, each with one of its boxes, lifted to camera
-   coordinates by the box height (a person of known height at depth Z is f H / Z pixels tall) and
-   aligned to the radio points (Kabsch); the hypothesis that the most sightings agree with wins.
-   No initial guess, any number of people in view.
-2. `refine_pose`: the reprojection error of the box centres (Eq. 14), each whitened by its own
-   covariance S = J P J^T + sigma_px^2 I (the radio's position covariance P carried through the
-   projection Jacobian J), minimised over the six pose parameters, the association redone at each
-   pass. The covariance is the Gauss-Newton one, inflated by the residuals' correlation in time.
+Each `Sighting` is one camera frame at which the radio knows where a tag is (with its
+covariance); the frame's boxes are candidates, and which of them (if any) is the tag's is
+unknown. The pose is found in two steps:
+1. `ransac_pose`: hypotheses from three sightings of one tag, each with one of its boxes, lifted
+   to camera coordinates by the box height (a person of known height at depth Z is f H / Z
+   pixels tall) and aligned to the radio points (Kabsch); the hypothesis with the most support
+   (MSAC, a box backing one tag at most) wins. No initial guess, any number of people in view.
+2. `refine_pose`: a bundle adjustment of the box centres (Eq. 14; the midpoint of the projected
+   head and feet) over the pose, each tag's lever arm (prior `lever_arm_prior`) and, per
+   sighting, the radio's error (prior: its covariance), the boxes of each frame assigned to its
+   tags anew at each pass. The pose's covariance is the Gauss-Newton one with the radio errors
+   eliminated (Schur complement), inflated by the residuals' correlation in time.
 """
 from __future__ import annotations
 
@@ -89,7 +90,8 @@ def kabsch(camera_points: np.ndarray, world_points: np.ndarray
     """Rotations (b, 3, 3) world_from_optical and origins (b, 3) that best map camera points
     (b, n, 3) onto world points (b, n, 3) in least squares (Kabsch / Umeyama without scale)."""
     q_mean, p_mean = camera_points.mean(axis=1), world_points.mean(axis=1)
-    cross = np.einsum("bni,bnj->bij", camera_points - q_mean[:, None], world_points - p_mean[:, None])
+    cross = np.einsum("bni,bnj->bij", camera_points - q_mean[:, None],
+                      world_points - p_mean[:, None])
     u, _, vt = np.linalg.svd(cross)
     sign = np.sign(np.linalg.det(np.einsum("bij,bjk->bik", u, vt)))
     flip = np.ones((len(sign), 3))
@@ -352,7 +354,7 @@ def track_in_image(K: np.ndarray, sightings: Sequence[Sighting], fit: PoseFit, m
     problem = Problem(K, sightings, model)
     params = problem.initial(Rotation.from_quat(fit.orientation).as_matrix(), fit.position)
     params[LEVER_ARMS:problem.globals] = fit.lever_arms.ravel()
-    centres = problem.predict(params, radio_error=False)[0][:, :2]
+    centres = problem.predict(params, radio_error=False)[0]
     return {tag: centres[problem.tag_index == k] for k, tag in enumerate(problem.tags)}
 
 
@@ -361,15 +363,13 @@ def refine_pose(K: np.ndarray, sightings: Sequence[Sighting], world_from_optical
     """Least-squares pose from a first one (see the module docstring)."""
     problem = Problem(K, sightings, model)
     params = problem.initial(world_from_optical, origin)
-    fit = None
     for _ in range(REFINE_PASSES):
         chosen = problem.associate(params)
         if sum(k is not None for k in chosen) < MIN_USED:
             break
         residuals, sparsity, _ = problem.residuals(chosen)
-        fit = least_squares(residuals, params, jac_sparsity=sparsity, loss="soft_l1",
-                            f_scale=ROBUST_SCALE, x_scale="jac")
-        params = fit.x
+        params = least_squares(residuals, params, jac_sparsity=sparsity, loss="soft_l1",
+                               f_scale=ROBUST_SCALE, x_scale="jac").x
     return _fit(problem, params, problem.associate(params))
 
 
@@ -392,7 +392,8 @@ def _fit(problem: Problem, params: np.ndarray, chosen: list[int | None]) -> Pose
         if pose is not None:
             covariance = pose[POSE, POSE] * scale
     return PoseFit(params[:3].copy(), Rotation.from_rotvec(params[3:6]).as_quat(), covariance,
-                   len(used), rmse, chosen, params[LEVER_ARMS:problem.globals].reshape(-1, 2).copy())
+                   len(used), rmse, chosen,
+                   params[LEVER_ARMS:problem.globals].reshape(-1, 2).copy())
 
 
 def _marginal(jacobian, globals_: int) -> np.ndarray | None:

@@ -1,16 +1,18 @@
 """Has a camera moved? Its boxes against the radio, over time.
 
-In each frame, the one box near a tag's radio twin whose size fits a person at the twin's depth
-(none when two fit: among others, a wrong box would lend its offset; none when the radio places
-the tag no better than a tenth of its distance from the camera) is an innovation against
-the twin's prediction, whether or not the fused filter takes it: y with covariance
-S = H P H^T + R (the twin never sees the camera, so it cannot follow a camera that has turned). With the camera where the params say, the whitened innovations
+In each frame, a tag's radio twin lends the check its one box near the twin's prediction whose
+size fits a person at the twin's depth (none when two fit: among others, a wrong box would lend
+its offset; none when the radio places the tag no better than a tenth of its distance from the
+camera), whether or not the fused filter takes it: an innovation y against the twin's
+prediction with covariance S = H P H^T + R (the twin never sees the camera, so it cannot follow
+a camera that has turned). With the camera where the params say, the whitened innovations
 e = L^-1 y (L L^T = S) have mean zero; a bumped camera shifts every box the same way. The check
 keeps an exponentially weighted mean of e over `window` seconds and tests it against what that
 mean would be by chance: T = n |mean|^2 with n the independent innovations in the window (the
 radio's errors last about CORRELATION_S, so one per CORRELATION_S of the time the innovations
-span, at most window / CORRELATION_S), chi-square with 2 degrees of freedom. A camera whose T exceeds `chi2` is suspect until T
-falls below half of `chi2`; `stop_after` seconds suspect, it is not used until then.
+span, at most window / CORRELATION_S), chi-square with 2 degrees of freedom. A camera whose T
+exceeds `chi2` is suspect until T falls below half of `chi2`; `stop_after` seconds suspect, it is
+not used until then.
 """
 from __future__ import annotations
 

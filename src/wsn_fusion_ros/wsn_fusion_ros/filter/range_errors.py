@@ -5,11 +5,11 @@ A range from the tag to anchor a is modelled as d = |s - a| + b_a + c_a + w (Eq.
   minutes: a random walk with prior sigma `bias_sigma` (m) and drift `bias_walk` (m/sqrt(s)),
   either one state per anchor or one `common` to all anchors of the tag (the tag's antenna
   delay; the anchors' differences then count as correlated error). A range moves a bias by
-  `bias_gain` of its Kalman gain only (a partial update, ekf.joseph_scalar_shared): where the geometry
-  leaves the bias nearly unobservable (anchors to one side, or nearly in a line) a full update
-  lets the bias follow each small misfit of the ranges and trade it against the position; the
-  partial one learns what persists while the Joseph form keeps the covariance exact for the
-  gain used, so the prior's uncertainty is only given up as fast as it is learned;
+  `bias_gain` of its Kalman gain only (a partial update, ekf.joseph_scalar_shared): where the
+  geometry leaves the bias nearly unobservable (anchors to one side, or nearly in a line) a
+  full update lets the bias follow each small misfit of the ranges and trade it against the
+  position; the partial one learns what persists while the Joseph form keeps the covariance
+  exact for the gain used, so the prior's uncertainty is only given up as fast as it is learned;
 - c_a, a correlated error (multipath that changes as the tag moves): a first-order Gauss-Markov
   process with stationary sigma `correlated_sigma` (m) and time constant `correlated_time` (s).
   Links whose paths leave the tag in the same direction share their multipath (the body, the

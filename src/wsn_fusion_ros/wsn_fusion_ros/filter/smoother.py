@@ -25,8 +25,9 @@ def rts_smooth(estimates: Sequence[Estimate], q: float) -> list[Estimate]:
     P = [e.P[:STATE_DIM, :STATE_DIM] for e in estimates]
     smoothed_x, smoothed_P = [x[-1]], [P[-1]]
     for k in range(len(estimates) - 2, -1, -1):
-        F = transition_matrix(max(estimates[k + 1].stamp - estimates[k].stamp, 0.0))
-        predicted = F @ P[k] @ F.T + process_noise(estimates[k + 1].stamp - estimates[k].stamp, q)
+        dt = max(estimates[k + 1].stamp - estimates[k].stamp, 0.0)
+        F = transition_matrix(dt)
+        predicted = F @ P[k] @ F.T + process_noise(dt, q)
         gain = np.linalg.solve(predicted.T, (P[k] @ F.T).T).T
         smoothed_x.append(x[k] + gain @ (smoothed_x[-1] - F @ x[k]))
         smoothed_P.append(P[k] + gain @ (smoothed_P[-1] - predicted) @ gain.T)

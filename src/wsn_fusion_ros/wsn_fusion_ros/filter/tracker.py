@@ -575,7 +575,8 @@ def feed_pose_check(trackers: Sequence[TagTracker], twins: Sequence[CameraView |
     camera, settings = trackers[0].cameras[frame_id], trackers[0].config.camera
     states = np.stack([twin.prior.x for twin in seen])
     P = np.stack([twin.prior.P for twin in seen])
-    body = np.column_stack([states[:, 0], states[:, 2], np.full(len(seen), settings.box_centre_height)])
+    body = np.column_stack([states[:, 0], states[:, 2],
+                            np.full(len(seen), settings.box_centre_height)])
     _, depth = camera.project(body)
     a, b, d = P[:, 0, 0], P[:, 0, 2], P[:, 2, 2]
     widest = 0.5 * (a + d) + np.sqrt(0.25 * (a - d) ** 2 + b**2)  # the position's largest variance
