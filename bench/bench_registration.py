@@ -361,19 +361,21 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 20, profile: st
             profiler = cProfile.Profile()
             profiler.enable()
         t = k / RATE
-        start = time.process_time()
-        for i in range(count):
+        ranges = []  # the tick's measurements are made before the clock runs: only the fusion
+        for i in range(count):  # is timed
             x, y = position(i, t, count)
             anchor = names[(k + i) % len(names)]
             distance = float(np.linalg.norm(np.array([x, y, scene["tag_height"]]) - anchors[anchor]))
-            stamp = base + t + i * 1e-5
-            fusion.add_range(f"tag_{i + 1}", RangeMeasurement(stamp, anchor, distance, 0.2),
-                             stamp, stamp)
+            ranges.append(RangeMeasurement(base + t + i * 1e-5, anchor, distance, 0.2))
+        frames = [(base + t + 0.05 + j * 1e-3, frame_id,
+                   boxes_seen(model, [position(i, t, count) for i in range(count)],
+                              scene["camera"]["box_centre_height"]))
+                  for j, (frame_id, model) in enumerate(models.items())]
+        start = time.process_time()
+        for i, m in enumerate(ranges):
+            fusion.add_range(f"tag_{i + 1}", m, m.stamp, m.stamp)
         middle = time.process_time()
-        for j, (frame_id, model) in enumerate(models.items()):
-            stamp = base + t + 0.05 + j * 1e-3
-            boxes = boxes_seen(model, [position(i, t, count) for i in range(count)],
-                               scene["camera"]["box_centre_height"])
+        for stamp, frame_id, boxes in frames:
             fusion.add_detections(stamp, boxes, stamp, frame_id, stamp)
         if k >= WARM_UP_TICKS:
             spent["ranges"] += middle - start

@@ -158,7 +158,7 @@ def test_a_frame_seen_by_several_tags_at_once_is_each_box_seen_by_each_tag(measu
                               rng.uniform(3.0, 12.0, 5), rng.normal(0, 1, 5)])
     states[3, 2] = -4.0  # behind the camera
     frame = prepare_boxes(boxes, camera, config)
-    seen = observe_frame(frame, states, np.zeros((5, 4, 4)), camera, config, 1.0, "cam")
+    seen = observe_frame(frame, states, np.zeros((5, 4, 4)), camera, config, 1.0, "cam").each()
     found = {PROBLEMS[p] for observed in seen for p in observed.problems}
     assert found == set(PROBLEMS)  # usable pairs and every reason are exercised
     for x, observed in zip(states, seen):
@@ -203,7 +203,7 @@ def test_mahalanobis_distances_of_a_frame_are_each_boxes_own_for_each_tag():
     for measurement in ("pixel", "image_plane"):
         config = _config(measurement)
         seen = observe_frame(prepare_boxes(boxes, camera, config), states, covariances, camera,
-                             config, 1.0)
+                             config, 1.0).each()
         for observed, P in zip(seen, covariances):
             S = observed.H @ P @ observed.H.T + observed.R
             for y, d2 in zip(observed.innovations, observed.distances):

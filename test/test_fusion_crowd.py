@@ -18,7 +18,7 @@ from wsn_fusion_ros.filter.camera_measurement import observe_box
 from wsn_fusion_ros.params import ParamError, build_config
 from wsn_fusion_ros.filter.live import LiveFusion
 from wsn_fusion_ros.filter.camera_measurement import PROBLEMS, USABLE
-from wsn_fusion_ros.filter.tracker import NO_TWIN, RangeMeasurement, TagTracker, _usable_boxes
+from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker, _usable_boxes
 
 ROOT = Path(__file__).resolve().parents[1]
 ANCHORS = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0], "anchors.c": [0.0, 8.0, 2.0],
@@ -48,20 +48,27 @@ def person_box(camera, x, y):
 
 
 def test_a_box_is_usable_only_offered_without_a_problem_and_inside_the_gate_around_the_twin():
-    """The kernel behind TagTracker.camera_candidates: every way a box is refused, counted."""
+    """The kernel behind tracker.frame_candidates: every way a box is refused, counted, row by
+    row (a filter with its twin's row, one without a twin)."""
     low, behind, size = (PROBLEMS.index(p) for p in ("low_score", "behind_camera",
                                                     "implausible_size"))
     problems = np.array([USABLE, low, USABLE, behind, USABLE, USABLE, size, USABLE])
     offered = np.array([True, True, False, True, True, True, True, True])
     twin_problems = np.array([USABLE, USABLE, USABLE, USABLE, size, USABLE, USABLE, USABLE])
     twin_d2 = np.array([1.0, 0.5, 0.5, 0.5, 0.5, 9.0, 0.5, 3.0])
-    indices, radio, refused = _usable_boxes(problems, offered, twin_problems, twin_d2, 4.0)
-    assert indices.tolist() == [0, 7] and radio.tolist() == [1.0, 3.0]
-    assert refused[low] == refused[behind] == refused[size] == 1
-    assert refused[USABLE] == 2  # box 4: the twin cannot use it; box 5: outside the twin's gate
-    indices, _, refused = _usable_boxes(problems, offered, *NO_TWIN, 4.0)
-    assert indices.tolist() == [0, 4, 5, 7] and refused[USABLE] == 0
-    assert _usable_boxes(problems, offered, twin_problems, twin_d2, 0.0)[0].tolist() == [0, 5, 7]
+
+    def usable(twin_row, gate):
+        return _usable_boxes(np.stack([problems] * 2), np.stack([offered] * 2),
+                             twin_problems[None], twin_d2[None], np.array([twin_row, -1]),
+                             np.full(2, gate))
+
+    ok, radio, refused = usable(0, 4.0)
+    assert np.flatnonzero(ok[0]).tolist() == [0, 7] and radio[0, [0, 7]].tolist() == [1.0, 3.0]
+    assert refused[0, low] == refused[0, behind] == refused[0, size] == 1
+    assert refused[0, USABLE] == 2  # box 4: the twin cannot use it; box 5: outside the gate
+    assert np.flatnonzero(ok[1]).tolist() == [0, 4, 5, 7] and refused[1, USABLE] == 0
+    assert np.isinf(radio[1]).all()  # no twin: no twin distances
+    assert np.flatnonzero(usable(0, 0.0)[0][0]).tolist() == [0, 5, 7]
 
 
 def test_twin_distance_is_the_position_mahalanobis_distance():
@@ -265,19 +272,19 @@ def test_the_one_box_left_where_the_tags_track_met_another_is_not_taken_while_al
     chooses), and its boxes are free again once it splits."""
     binding = TrackBinding(confirm_frames=2, release_misses=3, unbound_limit=0.5)
     both = FrameTracks([1, 2], frozenset({1, 2}))
-    assert binding.allowed(both) == [True, True]
+    assert binding.allowed(both).tolist() == [True, True]
     binding.observe(both, 1, 0.1)
     binding.allowed(both)
     assert binding.observe(both, 1, 0.1) and binding.track == 1
     met = FrameTracks([3], frozenset({3}), {3: frozenset({1, 2})})
-    assert binding.allowed(met) == [False]
+    assert binding.allowed(met).tolist() == [False]
     binding.observe(met, None)
     alone = FrameTracks([3], frozenset({3}))
-    assert binding.allowed(alone) == [False]
+    assert binding.allowed(alone).tolist() == [False]
     beside = FrameTracks([3, 4], frozenset({3, 4}))
-    assert binding.allowed(beside) == [False, True]
+    assert binding.allowed(beside).tolist() == [False, True]
     split = FrameTracks([5, 6], frozenset({5, 6}))  # track 3 ended where it parted in two
-    assert binding.allowed(split) == [True, True]
+    assert binding.allowed(split).tolist() == [True, True]
     assert binding.counts["rejected_detections.maybe_hiding_tag"] == 3
     assert binding.counts["camera_tracks.bound"] == 1
 
@@ -311,13 +318,13 @@ def test_a_binding_goes_on_through_a_meeting_that_left_everyone_in_view():
                               {new: frozenset({new - 2, new - 1}),
                                new + 1: frozenset({new - 2, new - 1})})
         assert swapped.successors(new - 2) == {new, new + 1}
-        assert binding.allowed(swapped) == [True, True]
+        assert binding.allowed(swapped).tolist() == [True, True]
         assert binding.observe(swapped, new + 1) and binding.track == new + 1
         binding.observe(FrameTracks([new, new + 1], frozenset({new, new + 1})), new + 1)
     assert binding.counts["camera_tracks.followed"] == 3
     merged = FrameTracks([20], frozenset({20}), {20: frozenset({7, 8})})
     assert merged.successors(8) == frozenset()
-    assert binding.allowed(merged) == [False]
+    assert binding.allowed(merged).tolist() == [False]
     assert not binding.observe(merged, None) and binding.track is None
 
 
@@ -327,7 +334,7 @@ def test_binding_waits_out_a_missed_person_instead_of_taking_the_neighbour():
     assert not binding.observe(both, 1)  # first frame of the streak
     assert binding.observe(both, 1)  # bound to track 1
     hidden = FrameTracks([2], frozenset({1, 2}))  # track 1's person missed, track 2 in view
-    assert binding.allowed(hidden) == [False]
+    assert binding.allowed(hidden).tolist() == [False]
     assert not binding.observe(hidden, None) and binding.track == 1  # waits, keeps the binding
     assert not binding.observe(both, None) and not binding.observe(both, None)  # fails the gates
     assert binding.track is None  # released after two failures in a row

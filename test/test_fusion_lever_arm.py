@@ -39,12 +39,12 @@ def test_the_pixel_jacobian_of_the_offset_matches_finite_differences():
     config = build_config(load_params_file(ROOT / "bags" / "crowd.yaml")).camera
     frame = prepare_boxes([Box(330.0, 250.0, 20.0, 50.0, 0.9)], camera, config)
     lever = LeverArm.of(4, WALKING_NORTH, SURE)
-    seen, = observe_frame(frame, WALKING_NORTH, SURE, camera, config, 1.0, "", lever)
+    seen = observe_frame(frame, WALKING_NORTH, SURE, camera, config, 1.0, "", lever).seen(0)
     for column in (4, 5):
         step = np.zeros_like(WALKING_NORTH)
         step[0, column] = 1e-5
-        moved, = observe_frame(frame, WALKING_NORTH + step, SURE, camera, config, 1.0, "",
-                               lever)
+        moved = observe_frame(frame, WALKING_NORTH + step, SURE, camera, config, 1.0, "",
+                              lever).seen(0)
         numeric = (seen.innovations[0] - moved.innovations[0]) / 1e-5
         np.testing.assert_allclose(seen.H[:, column], numeric, rtol=1e-4)
     assert np.all(np.any(seen.H[:, 4:] != 0.0, axis=0))  # ahead moves v, left moves u

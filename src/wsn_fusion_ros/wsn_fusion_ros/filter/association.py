@@ -18,7 +18,7 @@ from people_detector.detections import Box
 from . import ekf, integrity
 from .camera_measurement import prepare_boxes
 from .image_tracks import FrameTracks
-from .tracker import Estimate, TagTracker, feed_pose_check, observe_frame_of
+from .tracker import Estimate, TagTracker, feed_pose_check, frame_candidates, observe_frame_of
 
 OUTSIDE_GATE = 1e12
 
@@ -32,51 +32,59 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     and is updated only once bound (module image_tracks). With binding a tag takes only boxes
     inside the tight gate around its radio twin (gate_camera_radio_chi2), as a single tag does:
     the binding, not the assignment, decides whose a track's boxes are, frame after frame, and a
-    neighbour's track it bound to must not drag the tag along (tram_stop seed 10)."""
+    neighbour's track it bound to must not drag the tag along (tram_stop seed 10). Every tag's
+    boxes are weighed in array operations; only the tags with a box or a binding take Python
+    steps of their own."""
     active = [(tag, t) for tag, t in trackers.items() if t.accepts_frame(stamp, boxes, frame_id)]
     if not active:
         return []
-    first = active[0][1]  # the tags of one fusion share its camera models and settings
+    filters = [tracker for _, tracker in active]
+    first = filters[0]  # the tags of one fusion share its camera models and settings
     frame = prepare_boxes(boxes, first.cameras[frame_id], first.config.camera)
-    views = observe_frame_of([tracker for _, tracker in active], frame, frame_id, stamp)
-    cost = np.full((len(active), len(boxes)), OUTSIDE_GATE)
-    gated: list[set[int]] = []  # per row, the columns inside the tag's gate
-    candidates = []
-    bindings = [tracker.binding(frame_id, tracks) for _, tracker in active]
-    feed_pose_check([tracker for _, tracker in active], [twin for _, twin in views], frame_id)
-    for row, (_, tracker) in enumerate(active):
-        if tracker.camera_stopped(frame_id, views[row][1]):
-            candidates.append(None)  # the camera's pose check stopped it: outside every gate
-            gated.append(set())
-            continue
-        allowed = bindings[row].allowed(tracks) if bindings[row] else None
-        radio_gate = tracker.config.gate_camera_radio_chi2 if bindings[row] else 0.0
-        candidates.append(tracker.camera_candidates(*views[row], allowed, radio_gate))
-        distances, columns = candidates[row].distances, candidates[row].indices
-        gate = tracker.camera_gate(views[row][0].seen.dof)
-        inside = ekf.passes_gate(distances, gate)
-        cost[row, columns[inside]] = distances[inside]
-        gated.append(set(columns[inside].tolist()))
-    pairs = dict((r, c) for r, c in zip(*linear_sum_assignment(cost)) if c in gated[r])
-    taken = set(pairs.values())
+    views = observe_frame_of(filters, frame, frame_id, stamp)
+    bindings = [tracker.binding(frame_id, tracks) for tracker in filters]
+    feed_pose_check(filters, views, frame_id)
+    offered = np.ones((len(filters), len(boxes)), dtype=bool)
+    for row, tracker in enumerate(filters):
+        if tracker.camera_stopped(frame_id, views.view(row)[1] if _stops(tracker, frame_id)
+                                  else None):
+            offered[row] = False  # the camera's pose check stopped it: outside every gate
+        elif bindings[row] is not None:
+            offered[row] = bindings[row].allowed(tracks)
+    radio_gates = [tracker.config.gate_camera_radio_chi2 if binding else 0.0
+                   for tracker, binding in zip(filters, bindings)]
+    candidates = frame_candidates(filters, views, offered, radio_gates)
+    inside = candidates.usable & ekf.passes_gate(candidates.distances,
+                                                 first.camera_gate(views.fused.dof))
+    cost = np.where(inside, candidates.distances, OUTSIDE_GATE)
+    pairs = {int(r): int(c) for r, c in zip(*linear_sum_assignment(cost)) if inside[r, c]}
+    taken = np.array(sorted(pairs.values()), dtype=int)
     updates = []
-    assigned = set()
     for row, (tag, tracker) in enumerate(active):
-        column = pairs.get(row)
-        if column is not None:
-            assigned.add(row)
-            spare = np.array(sorted(gated[row] - taken), dtype=int)  # rivals no tag took
-            if integrity.ambiguous_rivals(views[row][0].seen, column, cost[row, column], spare,
+        column, binding = pairs.get(row), bindings[row]
+        if column is None:
+            tracker.counts["rejected_detections.unassigned"] += 1
+            if binding is None:
+                continue
+        else:
+            spare = np.flatnonzero(inside[row])
+            spare = spare[~np.isin(spare, taken)]  # rivals no tag took
+            if integrity.ambiguous_rivals(views.fused.seen(row), column, cost[row, column], spare,
                                           cost[row, spare], tracker.config.camera.ambiguity_chi2):
                 tracker.counts["rejected_detections.ambiguous"] += 1
                 column = None
-        if bindings[row] is not None and not bindings[row].observe(
+        if binding is not None and not binding.observe(
                 tracks, None if column is None else tracks.ids[column],
-                0.0 if column is None else candidates[row].radio_distance(column)):
+                0.0 if column is None else float(candidates.radio[row, column])):
             continue
         if column is not None:
-            updates.append((tag, tracker.apply_camera(views[row][0], column, cost[row, column])))
-    for row, (_, tracker) in enumerate(active):
-        if row not in assigned:
-            tracker.counts["rejected_detections.unassigned"] += 1
+            updates.append((tag, tracker.apply_camera(views.view(row)[0], column,
+                                                      cost[row, column])))
     return updates
+
+
+def _stops(tracker: TagTracker, frame_id: str) -> bool:
+    """Whether the camera's pose check may stop the tracker (TagTracker.camera_stopped needs
+    the twin's view only then)."""
+    check = tracker.camera_checks.get(frame_id)
+    return check is not None and not check.in_use

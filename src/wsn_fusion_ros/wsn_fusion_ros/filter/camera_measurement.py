@@ -91,10 +91,39 @@ class BoxObservations(NamedTuple):
                                  self.frame.boxes[index], self.camera_frame)
 
 
+class FrameObservations(NamedTuple):
+    """BoxObservations of one frame from several predicted states at once, stacked: row k of
+    each array is state k's (innovations (tags x boxes x m), H (tags x m x n), R (tags x m x m),
+    problems and distances (tags x boxes)); `seen(k)` is state k's BoxObservations, made only
+    for the states that need one."""
+
+    innovations: np.ndarray
+    H: np.ndarray
+    R: np.ndarray
+    problems: np.ndarray
+    distances: np.ndarray
+    frame: FrameBoxes
+    camera_frame: str
+
+    @property
+    def dof(self) -> int:
+        """Number of measured components of each box (1, or 2 for a pixel)."""
+        return self.innovations.shape[2]
+
+    def seen(self, k: int) -> BoxObservations:
+        """State k's observations of the boxes."""
+        return BoxObservations(self.innovations[k], self.H[k], self.R[k], self.problems[k],
+                               self.frame, self.camera_frame, self.distances[k])
+
+    def each(self) -> list[BoxObservations]:
+        """Every state's observations, in order."""
+        return [self.seen(k) for k in range(len(self.H))]
+
+
 def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray,
                   camera: CameraModel, config: CameraConfig, tag_height: float,
                   camera_frame: str = "", lever: lever_arm.LeverArm | None = None
-                  ) -> list[BoxObservations]:
+                  ) -> FrameObservations:
     """Each box of a frame as an observation given each of several predicted states (rows of
     `states`, one per tag, with their `covariances`), computed for all the tags at once;
     `lever`: where the states keep the tag's offset from the body, if they do (module
@@ -139,8 +168,7 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray
                            )[:, :, None]
     distances = ekf.mahalanobis_squared_each(*(np.ascontiguousarray(a, dtype=float)
                                                for a in (innovations, H, covariances, R)))
-    return [BoxObservations(innovations[k], H[k], R[k], problems[k], frame, camera_frame,
-                            distances[k]) for k in range(count)]
+    return FrameObservations(innovations, H, R, problems, distances, frame, camera_frame)
 
 
 def observe_box(
@@ -149,9 +177,9 @@ def observe_box(
 ) -> CameraObservation | str:
     """Observation of `box` given the predicted state, or the reason it cannot be one."""
     x_pred = np.asarray(x_pred, dtype=float)
-    observed, = observe_frame(prepare_boxes([box], camera, config), x_pred[None, :],
-                              np.zeros((1, len(x_pred), len(x_pred))), camera, config,
-                              tag_height, camera_frame)
+    observed = observe_frame(prepare_boxes([box], camera, config), x_pred[None, :],
+                             np.zeros((1, len(x_pred), len(x_pred))), camera, config,
+                             tag_height, camera_frame).seen(0)
     problem = PROBLEMS[observed.problems[0]]
     return problem or observed.observation(0)
 

@@ -22,6 +22,7 @@ from functools import cached_property
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 from scipy.optimize import linear_sum_assignment
 
 from people_detector.descriptor import blend, similarities, similarity
@@ -50,6 +51,11 @@ class FrameTracks:
     met: dict[int, frozenset[int]] = field(default_factory=dict)
     looks: dict[int, np.ndarray] = field(default_factory=dict)  # live tracks' appearance templates
     stamp: float = 0.0  # of the frame, s
+
+    @cached_property
+    def id_array(self) -> np.ndarray:
+        """`ids` as an array, once per frame (every tag asks)."""
+        return np.array(self.ids, dtype=np.int64)
 
     @cached_property
     def _started_where(self) -> dict[int, list[int]]:
@@ -105,25 +111,31 @@ def look_costs(tracks: Sequence[_Track], appearance: np.ndarray) -> np.ndarray:
     return cost
 
 
-def doubtful_links(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def doubtful_links(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray
+                   ) -> np.ndarray:  # pragma: no cover  (compiled by numba)
     """Which links (rows[i], columns[i]) of an assignment of tracks (rows) to boxes (columns) of
     cost `cost` (infinite: no link) another is nearly as cheap as, within SWAP_MARGIN: a
     coasting track for the box, a spare box for the track, or the swap with another link."""
     linked_column = np.full(cost.shape[0], -1)
     linked_column[rows] = columns
-    spare_columns = np.ones(cost.shape[1], dtype=bool)
+    spare_columns = np.ones(cost.shape[1], dtype=np.bool_)
     spare_columns[columns] = False
-    doubtful = np.zeros(len(rows), dtype=bool)
-    for i, (row, column) in enumerate(zip(rows, columns)):
+    doubtful = np.zeros(len(rows), dtype=np.bool_)
+    for i in range(len(rows)):
+        row, column = rows[i], columns[i]
         bar = cost[row, column] + SWAP_MARGIN
-        others = np.flatnonzero(np.isfinite(cost[:, column]))
-        others = others[others != row]
-        coasting = others[linked_column[others] < 0]
-        linked = others[linked_column[others] >= 0]
-        swap = (cost[linked, column] + cost[row, linked_column[linked]]
-                - cost[linked, linked_column[linked]])
-        doubtful[i] = (np.any(cost[coasting, column] < bar) or np.any(swap < bar)
-                       or np.any(cost[row, spare_columns] < bar))
+        for other in range(cost.shape[0]):
+            if other == row or not np.isfinite(cost[other, column]):
+                continue
+            linked = linked_column[other]
+            if linked < 0:  # a coasting track
+                doubtful[i] = doubtful[i] or cost[other, column] < bar
+            else:  # the swap with the other's link
+                doubtful[i] = doubtful[i] or (cost[other, column] + cost[row, linked]
+                                              - cost[other, linked]) < bar
+        for spare in np.flatnonzero(spare_columns):
+            doubtful[i] = doubtful[i] or cost[row, spare] < bar
     return doubtful
 
 
@@ -256,7 +268,7 @@ class TrackBinding:
         self._lost_look: np.ndarray | None = None  # that of a bound track that ended unresolved
         self._lost_at = -np.inf  # when it ended, s
 
-    def allowed(self, tracks: FrameTracks) -> list[bool]:
+    def allowed(self, tracks: FrameTracks) -> np.ndarray:
         """Which boxes of a frame the tag may use: the bound track's; while unbound, any but the
         one track left where the tag's bound track met another person and fewer boxes came out
         than went in (the tag may be hidden behind that person) unless another such track is in
@@ -267,10 +279,12 @@ class TrackBinding:
         if ended_here and not tracks.successors(own):
             self._contested.update(ended_here)
         if self.track is not None and self.track in tracks.live:
-            return [t == self.track for t in tracks.ids]
+            return tracks.id_array == self.track
+        if not self._contested:
+            return np.ones(len(tracks.ids), dtype=bool)
         lone = len(self._contested.intersection(tracks.ids)) < 2
-        allowed = [not (lone and t in self._contested) for t in tracks.ids]
-        if refused := allowed.count(False):
+        allowed = np.array([not (lone and t in self._contested) for t in tracks.ids], dtype=bool)
+        if refused := int(np.count_nonzero(~allowed)):
             self.counts["rejected_detections.maybe_hiding_tag"] += refused
         return allowed
 

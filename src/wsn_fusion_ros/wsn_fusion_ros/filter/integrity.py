@@ -5,7 +5,7 @@ confident in the wrong place and, gating against its own state, would then refus
 that contradict it. Three guards keep it honest, each against the WSN-only twin that sees the
 same ranges and no camera (so no box can pull it away):
 - a box is used only where the twin agrees it may be the tag (its distance from the twin's
-  prediction inside a gate: tracker.camera_candidates);
+  prediction inside a gate: tracker.frame_candidates);
 - a frame whose best box has a rival of nearly the same likelihood gives no update (`ambiguous`),
   unless the rival is where the best box is, within the measurement noise (`distinct`): two
   people that one box could be either of give the same measurement;

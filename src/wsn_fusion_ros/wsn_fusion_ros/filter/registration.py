@@ -35,16 +35,20 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
-from scipy.special import owens_t
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import get_cython_function_address, intrinsic
 
 
 UNKNOWN, INSIDE, OUTSIDE = "unknown", "inside", "outside"
 BOARDED, ALIGHTED = "boarded", "alighted"
 CERTAIN_RADIUS = 8.5  # whitened distance beyond which the mass is 0 or 1 (error < 1e-15)
 APPROACH_S = (2.0, 4.0)  # s before a door crossing: where the track was then (its mean)
+OWENS_T = get_cython_function_address("scipy.special.cython_special", "owens_t")  # T(h, a)
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,11 @@ class RegistrationConfig:
     def interior_polygons(self) -> list[np.ndarray]:
         """The interior zones' vertices."""
         return [self.zones[name] for name in self.interior]
+
+    @cached_property
+    def packed_interior(self) -> Polygons:
+        """The interior polygons packed for the kernels."""
+        return pack_polygons(self.interior_polygons)
 
 
 def shared_edges(a: np.ndarray, b: np.ndarray, tolerance: float = 1e-6) -> list[np.ndarray]:
@@ -155,10 +164,28 @@ def _segments_intersect(a, b, c, d) -> bool:
 def point_in_polygon(point: Sequence[float], vertices: np.ndarray | Sequence[Sequence[float]]
                      ) -> bool:
     """Even-odd rule: whether a point lies inside a polygon (boundary points: either)."""
-    x, y = float(point[0]), float(point[1])
-    corners = vertices.tolist() if isinstance(vertices, np.ndarray) else list(vertices)
+    return _even_odd(float(point[0]), float(point[1]), np.asarray(vertices, dtype=float))
+
+
+@njit(cache=True)
+def _inside_any(x, y, vertices, ends):  # pragma: no cover
+    """Whether (x, y) lies inside any of the packed polygons (Polygons)."""
+    start = 0
+    for end in ends:
+        if _even_odd(x, y, vertices[start:end]):
+            return True
+        start = end
+    return False
+
+
+@njit(cache=True)
+def _even_odd(x, y, vertices):  # pragma: no cover
+    """point_in_polygon as a kernel: (x, y) against the (n, 2) vertices."""
     inside = False
-    for (x1, y1), (x2, y2) in zip(corners, corners[1:] + corners[:1]):
+    n = vertices.shape[0]
+    for i in range(n):
+        x1, y1 = vertices[i, 0], vertices[i, 1]
+        x2, y2 = vertices[(i + 1) % n, 0], vertices[(i + 1) % n, 1]
         if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
             inside = not inside
     return inside
@@ -187,44 +214,79 @@ def _inner_point(v: np.ndarray) -> np.ndarray:
     return v.mean(axis=0)
 
 
+class Polygons(NamedTuple):
+    """Polygons packed for the kernels: every vertex (N, 2), and where each polygon ends."""
+
+    vertices: np.ndarray
+    ends: np.ndarray
+
+
+def pack_polygons(polygons: Sequence[np.ndarray]) -> Polygons:
+    """The polygons ((n, 2) vertices each) as Polygons."""
+    vertices = [np.asarray(v, dtype=float).reshape(-1, 2) for v in polygons]
+    return Polygons(np.concatenate(vertices) if vertices else np.zeros((0, 2)),
+                    np.cumsum([len(v) for v in vertices], dtype=np.int64))
+
+
 def inside_probability(mean: Sequence[float], cov: np.ndarray,
-                       polygons: Sequence[np.ndarray]) -> float:
+                       polygons: Sequence[np.ndarray] | Polygons) -> float:
     """P(position in any of the polygons) for a Gaussian N(mean, cov) (2-D, m, m^2); exact.
 
     The polygons must not overlap. cov is whitened by its Cholesky factor L (z = L^-1 (p - mean));
     the polygon's mass under the standard normal is the sum over its edges of the signed mass of
     the triangle (0, a, b), which is (angle swept)/(2 pi) - [T(d, tb) - T(d, ta)] with d the
     distance of the edge's line from the origin, ta, tb the tangents of the angles of a and b from
-    its foot point and T Owen's T function.
+    its foot point and T Owen's T function (scipy's C function, called from the kernel).
     """
-    sxx, sxy, syy = float(cov[0][0]), float(cov[0][1]), float(cov[1][1])
+    packed = polygons if isinstance(polygons, Polygons) else pack_polygons(polygons)
+    return _inside_probability(OWENS_T, float(mean[0]), float(mean[1]), float(cov[0][0]),
+                               float(cov[0][1]), float(cov[1][1]), *packed)
+
+
+@intrinsic
+def _call_double(typingctx, address, h, a):  # pragma: no cover
+    """Call the C function double f(double, double) at `address` (an integer: a kernel that
+    takes a function as an argument is slow to call, one that keeps its pointer cannot be
+    cached)."""
+    def codegen(context, builder, signature, args):
+        function = ir.FunctionType(ir.DoubleType(), [ir.DoubleType(), ir.DoubleType()])
+        return builder.call(builder.inttoptr(args[0], function.as_pointer()), args[1:])
+    return types.float64(types.intp, types.float64, types.float64), codegen
+
+
+@njit(cache=True)
+def _inside_probability(owens_t, mx, my, sxx, sxy, syy, vertices, ends):  # pragma: no cover
+    """inside_probability as one kernel, Owen's T given as the address of its C function."""
     a = math.sqrt(max(sxx, 1e-18))
     b = sxy / a
     c = math.sqrt(max(syy - b * b, 1e-18))
-    mx, my = float(mean[0]), float(mean[1])
-    total = 0.0
-    for vertices in polygons:
-        whitened = []
-        for x, y in vertices.tolist():
-            z1 = (x - mx) / a
-            whitened.append((z1, (y - my - b * z1) / c))
-        total += _standard_mass(whitened)
+    total, start = 0.0, 0
+    for end in ends:
+        n = end - start
+        whitened = np.empty((n, 2))
+        for i in range(n):
+            z1 = (vertices[start + i, 0] - mx) / a
+            whitened[i, 0], whitened[i, 1] = z1, (vertices[start + i, 1] - my - b * z1) / c
+        total += _standard_mass(owens_t, whitened)
+        start = end
     return min(max(total, 0.0), 1.0)
 
 
-def _standard_mass(w: list[tuple[float, float]]) -> float:
-    """Mass of the standard 2-D normal over a polygon (vertices in whitened coordinates). Plain
-    floats: at a handful of vertices numpy's per-call cost would be most of the time."""
-    edges = list(zip(w, w[1:] + w[:1]))
+@njit(cache=True)
+def _standard_mass(owens_t, w):  # pragma: no cover
+    """Mass of the standard 2-D normal over a polygon (vertices `w` in whitened coordinates)."""
+    n = w.shape[0]
     nearest = math.inf
-    for (ax, ay), (bx, by) in edges:
+    for i in range(n):
+        ax, ay, bx, by = w[i, 0], w[i, 1], w[(i + 1) % n, 0], w[(i + 1) % n, 1]
         ex, ey = bx - ax, by - ay
         along = min(max(-(ax * ex + ay * ey) / (ex * ex + ey * ey), 0.0), 1.0)
         nearest = min(nearest, math.hypot(ax + along * ex, ay + along * ey))
     if nearest > CERTAIN_RADIUS:
-        return 1.0 if point_in_polygon((0.0, 0.0), w) else 0.0
-    sweep, signs, d, ta, tb = 0.0, [], [], [], []
-    for (ax, ay), (bx, by) in edges:
+        return 1.0 if _even_odd(0.0, 0.0, w) else 0.0
+    sweep, owen = 0.0, 0.0
+    for i in range(n):
+        ax, ay, bx, by = w[i, 0], w[i, 1], w[(i + 1) % n, 0], w[(i + 1) % n, 1]
         ex, ey = bx - ax, by - ay
         length = math.hypot(ex, ey)
         cross = ax * by - ay * bx
@@ -235,16 +297,9 @@ def _standard_mass(w: list[tuple[float, float]]) -> float:
         start, end = (ax * tx + ay * ty) / distance, (bx * tx + by * ty) / distance
         sign = math.copysign(1.0, cross)
         sweep += sign * (math.atan(end) - math.atan(start))
-        signs.append(sign)
-        d.append(distance)
-        ta.append(start)
-        tb.append(end)
-    if not signs:
-        return 0.0
-    distances = np.array(d + d)
-    owen = owens_t(distances, np.array(tb + ta))
-    half = len(signs)
-    return sweep / (2 * math.pi) - float(np.dot(signs, owen[:half] - owen[half:]))
+        owen += sign * (_call_double(owens_t, distance, end)
+                         - _call_double(owens_t, distance, start))
+    return sweep / (2 * math.pi) - owen
 
 
 class Transition(NamedTuple):
@@ -295,7 +350,7 @@ class Registrar:
     tracking: bool = False  # updates arrive (the track has started, not predict-only)
     probability: float | None = None
     since: float | None = None  # crossing stamp of the registered state
-    _last: tuple[float, Any, float] | None = None  # stamp, position (or None), probability
+    _last: tuple | None = None  # stamp, position (or None), probability, inside (or None)
     _door_side: str | None = None  # the side the track last crossed into through a door
     _door_crossing: dict = field(default_factory=dict)  # side -> stamp of that door crossing
     _evidence: dict = field(default_factory=lambda: {INSIDE: 0.0, OUTSIDE: 0.0})
@@ -337,11 +392,12 @@ class Registrar:
             self._forget_path()
         if self._first is None:
             self._first = stamp
+        inside = None if point is None else _inside_any(*point, *cfg.packed_interior)
         dt = 0.0
         if self._last is not None:
             dt = max(stamp - self._last[0], 0.0)
-            self._door_test(stamp, point, probability)
-        self._last = (stamp, point, probability)
+            self._door_test(stamp, point, probability, inside)
+        self._last = (stamp, point, probability, inside)
         if point is not None:
             self._path.append((stamp, point))
             while self._path[0][0] < stamp - APPROACH_S[1]:
@@ -383,20 +439,19 @@ class Registrar:
         track last crossed into that side through a door."""
         return self.registered is None or self._door_side in (None, side)
 
-    def _door_test(self, stamp: float, point: np.ndarray | None, probability: float) -> None:
-        """Record a crossing of the interior's boundary through a door since the last update."""
-        t0, p0, prob0 = self._last
+    def _door_test(self, stamp: float, point: np.ndarray | None, probability: float,
+                   inside1: bool | None) -> None:
+        """Record a crossing of the interior's boundary through a door since the last update
+        (`inside1`: whether `point` is inside)."""
+        t0, p0, prob0, inside0 = self._last
         if point is None or p0 is None:
             if (prob0 <= 0.5 < probability) or (prob0 >= 0.5 > probability):
                 f = (0.5 - prob0) / (probability - prob0)
                 self._crossed(INSIDE if probability > 0.5 else OUTSIDE, t0 + f * (stamp - t0))
             return
-        polygons = self.config.interior_polygons
-        inside0 = any(point_in_polygon(p0, v) for v in polygons)
-        inside1 = any(point_in_polygon(point, v) for v in polygons)
         if inside0 == inside1:
             return
-        hits = _segment_crossings(p0, point, polygons)
+        hits = _segment_crossings(p0, point, self.config.interior_polygons)
         lines = self.config.door_lines
         for f, hit in reversed(hits):  # the last crossing on the way
             if not lines or min(_distance_to_segment(hit, line) for line in lines) <= (
@@ -432,7 +487,6 @@ class Registration:
     def __post_init__(self) -> None:
         self.registrars = {(tag, name): Registrar(self.config, tag, name)
                            for tag in self.tag_ids for name in ("fused", "wsn")}
-        self._polygons = self.config.interior_polygons
         self._ranged: dict[str, float] = {}  # tag -> stamp of its WSN-only twin's last update
 
     def observe(self, tag_id: str, filter_name: str, stamp: float, mean: Sequence[float],
@@ -450,7 +504,7 @@ class Registration:
         elif stamp - self._ranged.get(tag_id, -math.inf) > self.config.gap_s:
             registrar.lost()
             return None
-        p = inside_probability(*(standing or (mean, cov)), self._polygons)
+        p = inside_probability(*(standing or (mean, cov)), self.config.packed_interior)
         transition = registrar.update(stamp, p, mean)
         if transition is not None:
             self.transitions.append(transition)

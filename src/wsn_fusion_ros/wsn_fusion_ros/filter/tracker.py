@@ -25,7 +25,7 @@ from . import ekf, integrity, lever_arm, motion
 from .camera import CameraModel
 from .camera_check import POSE_CHECK_GATE, POSE_CHECK_NEAR, POSE_CHECK_SIZE, CameraPoseCheck
 from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObservation, FrameBoxes,
-                                 observe_frame, prepare_boxes)
+                                 FrameObservations, observe_frame, prepare_boxes)
 from .image_tracks import FrameTracks, TrackBinding
 from ..params import FusionConfig
 from .error_states import NO_COLUMNS, ErrorStates
@@ -210,14 +210,17 @@ class TagTracker:
             self.pending_boxes = (frame_id, list(boxes))
             return None
         binding = self.binding(frame_id, tracks)
-        allowed = binding.allowed(tracks) if binding else None
         frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
-        (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
-        feed_pose_check([self], [twin], frame_id)
+        views = observe_frame_of([self], frame, frame_id, stamp)
+        view, twin = views.view(0)
+        feed_pose_check([self], views, frame_id)
         if self.camera_stopped(frame_id, twin):
             return None
-        candidates = self.camera_candidates(view, twin, allowed,
-                                            self.config.gate_camera_radio_chi2)
+        offered = np.ones((1, len(boxes)), dtype=bool)
+        if binding is not None:
+            offered[0] = binding.allowed(tracks)
+        candidates = frame_candidates([self], views, offered,
+                                      [self.config.gate_camera_radio_chi2]).of(0)
         chosen = self._unambiguous_best(view.seen, candidates)
         if binding is not None and not binding.observe(
                 tracks, None if chosen is None else tracks.ids[chosen[1]],
@@ -277,24 +280,6 @@ class TagTracker:
             self.counts["rejected_detections.radio_silent"] += 1  # the tag has left, or its
             return False  # radio failed: the twin's grown covariance would let any box pass
         return True
-
-    def camera_candidates(self, view: CameraView, twin: CameraView | None,
-                          allowed: Sequence[bool] | None = None, radio_gate_1dof: float = 0.0
-                          ) -> Candidates:
-        """The usable boxes of a camera frame (of the `allowed` ones, if given) in this filter's
-        `view` of it (observe_frame_of); with its radio `twin`'s view, only the boxes that pass
-        the gate `radio_gate_1dof` (0: the camera gate) around the twin too."""
-        seen = view.seen
-        offered = (np.ones(len(seen.problems), dtype=bool) if allowed is None
-                   else np.asarray(allowed, dtype=bool))
-        twin_seen = NO_TWIN if twin is None else (twin.seen.problems, twin.seen.distances)
-        gate = ekf.gate_for_dof(radio_gate_1dof or self.config.gate_camera_chi2, seen.dof)
-        indices, radio, refused = _usable_boxes(seen.problems, offered, *twin_seen, gate)
-        for problem in np.flatnonzero(refused):
-            reason = "radio_disagrees" if problem == USABLE else PROBLEMS[problem]
-            self.counts[f"rejected_detections.{reason}"] += int(refused[problem])
-        distances = seen.distances[indices]
-        return Candidates(distances, indices, (distances if twin is None else radio) / seen.dof)
 
     def camera_gate(self, dof: int) -> float:
         """Chi-square gate for a camera measurement's degrees of freedom (same tail probability)."""
@@ -491,9 +476,11 @@ class TagTracker:
         if self.pending_boxes:
             frame_id, boxes = self.pending_boxes
             frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
-            (view, twin), = observe_frame_of([self], frame, frame_id, stamp)
-            chosen = self._unambiguous_best(view.seen, self.camera_candidates(view, twin))
-            observation = None if chosen is None else view.seen.observation(chosen[1])
+            views = observe_frame_of([self], frame, frame_id, stamp)
+            offered = np.ones((1, len(boxes)), dtype=bool)
+            chosen = self._unambiguous_best(views.view(0)[0].seen,
+                                            frame_candidates([self], views, offered, [0.0]).of(0))
+            observation = None if chosen is None else views.fused.seen(0).observation(chosen[1])
             self.pending_boxes = None
         if observation is None:
             camera = NO_CAMERA_ROWS
@@ -529,35 +516,102 @@ class Candidates(NamedTuple):
         return float(self.radio[np.flatnonzero(self.indices == index)[0]])
 
 
+class Priors(NamedTuple):
+    """Several filters' predictions to one frame, stacked: stamps, states and covariances."""
+
+    stamps: np.ndarray
+    states: np.ndarray
+    covariances: np.ndarray
+
+    def estimate(self, k: int) -> Estimate:
+        """Filter k's prediction."""
+        return Estimate(float(self.stamps[k]), self.states[k], self.covariances[k], False)
+
+
+class FrameViews(NamedTuple):
+    """A camera frame as several started fused trackers see it from their predictions
+    (`fused`, `priors`), and as their started radio twins do (`twins`, `twin_priors`, None
+    when no tracker has one; `twin_rows[k]`: the row of tracker k's twin there, -1 without)."""
+
+    fused: FrameObservations
+    priors: Priors
+    twins: FrameObservations | None
+    twin_priors: Priors | None
+    twin_rows: np.ndarray
+
+    def view(self, k: int) -> tuple[CameraView, CameraView | None]:
+        """Tracker k's CameraView of the frame and its twin's (None without one)."""
+        own = CameraView(self.fused.seen(k), self.priors.estimate(k))
+        row = self.twin_rows[k]
+        if row < 0:
+            return own, None
+        return own, CameraView(self.twins.seen(row), self.twin_priors.estimate(row))
+
+
+class FrameCandidates(NamedTuple):
+    """The boxes of a frame each tracker may use (`usable`, trackers x boxes), with their
+    squared Mahalanobis distances from its prediction (`distances`) and per degree of freedom
+    from its radio twin's (`radio`; the tracker's own without a twin)."""
+
+    usable: np.ndarray
+    distances: np.ndarray
+    radio: np.ndarray
+
+    def of(self, k: int) -> Candidates:
+        """Tracker k's Candidates."""
+        indices = np.flatnonzero(self.usable[k])
+        return Candidates(self.distances[k, indices], indices, self.radio[k, indices])
+
+
+def frame_candidates(trackers: Sequence[TagTracker], views: FrameViews, offered: np.ndarray,
+                     radio_gates_1dof: Sequence[float]) -> FrameCandidates:
+    """The usable boxes of a camera frame for each tracker (rows of `views`, observe_frame_of):
+    of the boxes `offered` to it (trackers x boxes), those without a problem and, where the
+    tracker has a radio twin, inside its gate `radio_gates_1dof[k]` (0: the camera gate) around
+    the twin's prediction too; the boxes refused are counted in each tracker's counts by
+    reason."""
+    fused, dof = views.fused, views.fused.dof
+    config = trackers[0].config
+    gates = np.array([ekf.gate_for_dof(g or config.gate_camera_chi2, dof) for g in radio_gates_1dof])
+    twins = views.twins
+    twin_seen = (NO_TWIN_ROWS if twins is None else (twins.problems, twins.distances))
+    usable, radio, refused = _usable_boxes(fused.problems, offered, *twin_seen, views.twin_rows,
+                                           gates)
+    for row, problem in zip(*np.nonzero(refused)):
+        reason = "radio_disagrees" if problem == USABLE else PROBLEMS[problem]
+        trackers[row].counts[f"rejected_detections.{reason}"] += int(refused[row, problem])
+    radio = np.where(views.twin_rows[:, None] < 0, fused.distances, radio) / dof
+    return FrameCandidates(usable, fused.distances, radio)
+
+
 def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id: str,
-                     stamp: float) -> list[tuple[CameraView, CameraView | None]]:
+                     stamp: float) -> FrameViews:
     """A camera frame (at `stamp`) as each started fused tracker sees it from its prediction,
-    and as its radio twin sees it (None without a started twin), all at once; the trackers of
-    one fusion share its camera models and settings."""
+    and as its radio twin sees it, all at once; the trackers of one fusion share its camera
+    models and settings."""
     first = trackers[0]
     camera, settings, height = first.cameras[frame_id], first.config.camera, first.config.tag_height
 
-    def views(filters: list[TagTracker], lever_column: int | None) -> list[CameraView]:
-        priors, states, covariances = _predicted_together(filters, stamp)
-        lever = None if lever_column is None else lever_arm.LeverArm.of(lever_column, states,
-                                                                        covariances)
-        seen = observe_frame(frame, states, covariances, camera, settings, height, frame_id,
-                             lever)
-        return [CameraView(s, e) for s, e in zip(seen, priors)]
+    def observed(filters: list[TagTracker], lever_column: int | None
+                 ) -> tuple[FrameObservations, Priors]:
+        priors = _predicted_together(filters, stamp)
+        lever = None if lever_column is None else lever_arm.LeverArm.of(
+            lever_column, priors.states, priors.covariances)
+        return observe_frame(frame, priors.states, priors.covariances, camera, settings, height,
+                             frame_id, lever), priors
 
-    fused = views(list(trackers), first.errors.lever)
+    fused, priors = observed(list(trackers), first.errors.lever)
     guarded = [k for k, t in enumerate(trackers) if t.radio is not None and t.radio.initialised]
-    twins: list[CameraView | None] = [None] * len(trackers)
-    if guarded:
-        for k, view in zip(guarded, views([trackers[k].radio for k in guarded], None)):
-            twins[k] = view
-    return list(zip(fused, twins))
+    twin_rows = np.full(len(trackers), -1, dtype=np.int64)
+    twin_rows[guarded] = np.arange(len(guarded))
+    twins, twin_priors = (observed([trackers[k].radio for k in guarded], None) if guarded
+                          else (None, None))
+    return FrameViews(fused, priors, twins, twin_priors, twin_rows)
 
 
-def feed_pose_check(trackers: Sequence[TagTracker], twins: Sequence[CameraView | None],
-                    frame_id: str) -> None:
+def feed_pose_check(trackers: Sequence[TagTracker], views: FrameViews, frame_id: str) -> None:
     """Feed the camera's pose check (module camera_check) each tag's unmistakable box of a frame,
-    seen from its radio twin (`twins`, None: no twin yet), whether or not the fused filter takes
+    seen from its radio twin (`views`, observe_frame_of), whether or not the fused filter takes
     it, so that a camera whose boxes the gates refuse is seen too; all tags at once.
 
     A tag's box is the one usable box near its twin's prediction (POSE_CHECK_GATE) whose height
@@ -569,14 +623,13 @@ def feed_pose_check(trackers: Sequence[TagTracker], twins: Sequence[CameraView |
     or when that offset spans more pixels than a box centre's error (sigma_pixels): people
     walking one way, through a door, share a carry offset that would read as a turned camera."""
     check = trackers[0].camera_checks.get(frame_id) if trackers else None
-    seen = [twin for twin in twins if twin is not None]
-    if check is None or not seen or seen[0].seen.dof != 2:
+    twins, priors = views.twins, views.twin_priors
+    if check is None or twins is None or twins.dof != 2:
         return
     camera, settings = trackers[0].cameras[frame_id], trackers[0].config.camera
-    states = np.stack([twin.prior.x for twin in seen])
-    P = np.stack([twin.prior.P for twin in seen])
+    states, P = priors.states, priors.covariances
     body = np.column_stack([states[:, 0], states[:, 2],
-                            np.full(len(seen), settings.box_centre_height)])
+                            np.full(len(states), settings.box_centre_height)])
     _, depth = camera.project(body)
     a, b, d = P[:, 0, 0], P[:, 0, 2], P[:, 2, 2]
     widest = 0.5 * (a + d) + np.sqrt(0.25 * (a - d) ** 2 + b**2)  # the position's largest variance
@@ -586,69 +639,67 @@ def feed_pose_check(trackers: Sequence[TagTracker], twins: Sequence[CameraView |
     if not usable.any():
         return
     expected = f * settings.person_height / np.where(usable, depth, 1.0)
-    heights = seen[0].seen.frame.heights
-    fits = ((np.stack([twin.seen.problems for twin in seen]) == USABLE)
-            & (np.stack([twin.seen.distances for twin in seen]) <= POSE_CHECK_GATE)
-            & (np.abs(np.log(heights[None, :] / expected[:, None])) <= POSE_CHECK_SIZE)
+    fits = ((twins.problems == USABLE) & (twins.distances <= POSE_CHECK_GATE)
+            & (np.abs(np.log(twins.frame.heights[None, :] / expected[:, None])) <= POSE_CHECK_SIZE)
             & usable[:, None])
     rows = np.flatnonzero(fits.sum(axis=1) == 1)
     if not len(rows):
         return
     boxes = np.argmax(fits[rows], axis=1)
-    innovations = np.stack([seen[r].seen.innovations[k] for r, k in zip(rows, boxes)])
-    H = np.stack([seen[r].seen.H for r in rows])
-    S = H @ P[rows] @ np.swapaxes(H, 1, 2) + np.stack([seen[r].seen.R for r in rows])
+    innovations = twins.innovations[rows, boxes]
+    H = twins.H[rows]
+    S = H @ P[rows] @ np.swapaxes(H, 1, 2) + twins.R[rows]
     white = np.linalg.solve(np.linalg.cholesky(S), innovations[:, :, None])[:, :, 0]
     for r, innovation, whitened in zip(rows, innovations, white):
-        check.observe(seen[r].prior.stamp, innovation, whitened)
+        check.observe(float(priors.stamps[r]), innovation, whitened)
 
 
-def _predicted_together(filters: Sequence[TagTracker], stamp: float
-                        ) -> tuple[list[Estimate], np.ndarray, np.ndarray]:
-    """`TagTracker.predicted` of started filters of one layout, all at once: the priors and
-    their states and covariances stacked."""
+def _predicted_together(filters: Sequence[TagTracker], stamp: float) -> Priors:
+    """`TagTracker.predicted` of started filters of one layout, all at once, stacked."""
     first = filters[0]
+    last = np.array([f.stamp for f in filters])
     states, covariances = motion.predict_each(
         np.stack([f.x for f in filters]), np.stack([f.P for f in filters]),
-        np.array([max(0.0, stamp - f.stamp) for f in filters]), first.config.process_noise_q,
+        np.maximum(0.0, stamp - last), first.config.process_noise_q,
         first.errors.decay, np.stack([f.errors.noise for f in filters]))
-    priors = [Estimate(max(stamp, f.stamp), x, P, False)
-              for f, x, P in zip(filters, states, covariances)]
-    return priors, states, covariances
+    return Priors(np.maximum(stamp, last), states, covariances)
 
 
 NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0)))
-NO_TWIN = (np.zeros(0, dtype=np.int64), np.zeros(0))  # _usable_boxes without a radio twin
+NO_TWIN_ROWS = (np.zeros((0, 0), dtype=np.int64), np.zeros((0, 0)))  # _usable_boxes, no twins
 PROBLEM_COUNT = len(PROBLEMS)
 
 
 @njit(cache=True)
-def _usable_boxes(problems, offered, twin_problems, twin_distances, gate):  # pragma: no cover
-    """The boxes of a frame a filter may use, as one kernel (a frame is seen by every tag): of
-    the `offered` ones, those without a problem (camera_measurement.PROBLEMS) and, given a radio
-    twin's view (its problems and squared distances; empty: none), inside the chi-square `gate`
-    around the twin's prediction (<= 0: no gate; a box the twin cannot use is outside).
-    Returns their indices, their twin distances, and the boxes refused per problem, the twin's
-    refusals in the USABLE slot."""
-    n = problems.shape[0]
-    indices, radio = np.empty(n, dtype=np.int64), np.empty(n)
-    refused = np.zeros(PROBLEM_COUNT, dtype=np.int64)
-    kept = 0
-    for j in range(n):
-        if not offered[j]:
-            continue
-        if problems[j] != USABLE:
-            refused[problems[j]] += 1
-            continue
-        if twin_problems.shape[0]:
-            d = twin_distances[j] if twin_problems[j] == USABLE else np.inf
-            if not (np.isfinite(d) and (gate <= 0.0 or d <= gate)):
-                refused[USABLE] += 1
+def _usable_boxes(problems, offered, twin_problems, twin_distances, twin_rows,
+                  gates):  # pragma: no cover
+    """The boxes of a frame each filter (row) may use, as one kernel: of the `offered` ones,
+    those without a problem (camera_measurement.PROBLEMS) and, where the filter has a radio
+    twin (`twin_rows[k]` >= 0: the row of its problems and squared distances), inside the
+    chi-square gate `gates[k]` around the twin's prediction (<= 0: no gate; a box the twin
+    cannot use is outside). Returns which are usable (rows x boxes), their twin distances
+    (infinite elsewhere), and the boxes refused per row and problem, the twin's refusals in the
+    USABLE slot."""
+    rows, n = problems.shape
+    usable = np.zeros((rows, n), dtype=np.bool_)
+    radio = np.full((rows, n), np.inf)
+    refused = np.zeros((rows, PROBLEM_COUNT), dtype=np.int64)
+    for k in range(rows):
+        twin, gate = twin_rows[k], gates[k]
+        for j in range(n):
+            if not offered[k, j]:
                 continue
-            radio[kept] = d
-        indices[kept] = j
-        kept += 1
-    return indices[:kept], radio[:kept], refused
+            if problems[k, j] != USABLE:
+                refused[k, problems[k, j]] += 1
+                continue
+            if twin >= 0:
+                d = twin_distances[twin, j] if twin_problems[twin, j] == USABLE else np.inf
+                if not (np.isfinite(d) and (gate <= 0.0 or d <= gate)):
+                    refused[k, USABLE] += 1
+                    continue
+                radio[k, j] = d
+            usable[k, j] = True
+    return usable, radio, refused
 
 
 @njit(cache=True)
@@ -714,8 +765,9 @@ def compile_kernels() -> None:
     none = motion.NO_ERROR_STATES
     motion.predict(x, P, 0.1, 0.1, none, none)
     motion.predict_each(x[None, :], P[None, :, :], np.full(1, 0.1), 0.1, none, none[None, :])
-    for twin in (NO_TWIN, (np.zeros(1, dtype=np.int64), np.ones(1))):
-        _usable_boxes(np.zeros(1, dtype=np.int64), np.ones(1, dtype=bool), *twin, 1.0)
+    for twin, row in ((NO_TWIN_ROWS, -1), ((np.zeros((1, 1), dtype=np.int64), np.ones((1, 1))), 0)):
+        _usable_boxes(np.zeros((1, 1), dtype=np.int64), np.ones((1, 1), dtype=bool), *twin,
+                      np.full(1, row), np.ones(1))
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
     _range_step(x, P, 0.1, 0.1, none, none, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS,
                 np.ones(motion.STATE_DIM), 1.0, 1.0, 1.0, 0.0, 0.0)
