@@ -19,7 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, Range
@@ -34,7 +34,7 @@ from .cli import params_file_problem, spin_until_stopped
 from .evaluation import camera_models, frame_appearance, range_from_msg, ranges_topic
 from .filter.camera import camera_info_problem
 from .filter.camera_check import OK, STOPPED, CameraPoseCheck
-from .filter.live import LiveFusion, Output
+from .filter.live import LiveFusion, Output, range_source
 from .overlay import draw_tag
 from .filter.registration import OUTSIDE, UNKNOWN, Transition
 from .params import (MAIN_CAMERA, NODE_SCHEMA, PATTERN_SCHEMA, SCHEMA, ParamError, ParamSpec,
@@ -50,9 +50,12 @@ LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
 # Ranges come in bursts (one read of a transceiver, many tags): a deep best-effort queue keeps a
 # busy node from overwriting them; best effort stays compatible with every publisher.
 RANGES_IN = QoSProfile(depth=200, reliability=QoSReliabilityPolicy.BEST_EFFORT)
-# The per-tag outputs carry no QoS event handlers: each one costs the executor a waitable, which
-# matters with dozens of tags, and an incompatible subscriber is reported on its own side.
+# The per-tag topics carry no QoS event handlers: each one costs the executor a waitable on every
+# wait, which matters with dozens of tags (150 tags: two per range subscription were a third of
+# the node's executor time). An incompatible subscriber, or a publisher of another type, is
+# reported on its own side; a best-effort volatile subscription is compatible with every publisher.
 QUIET = PublisherEventCallbacks(use_default_callbacks=False)
+QUIET_IN = SubscriptionEventCallbacks(use_default_callbacks=False)
 # Registration events are kept for a backend that (re)connects late: it deduplicates by
 # (tag_id, event, crossing_stamp).
 EVENTS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE,
@@ -107,6 +110,7 @@ class FusionNode(Node):
         self.create_timer(self.settings["diagnostics_period"], self._publish_diagnostics)
         self.create_timer(self.settings["output_period"], self._publish_markers)
         self.latest_fused: dict[str, object] = {}
+        self.registration_shown: dict[str, tuple] = {}  # per tag: what its state shows, status
         self.published_at_last_diagnostics: Counter[str] = Counter()
         self.anchors_pub.publish(messages.anchor_markers(self.config.anchors,
                                                          self.config.world_frame))
@@ -160,7 +164,8 @@ class FusionNode(Node):
 
     def _make_subscriptions(self) -> None:
         for tag in self.config.tag_ids:
-            self.create_subscription(Range, ranges_topic(tag), self._on_range_of(tag), RANGES_IN)
+            self.create_subscription(Range, ranges_topic(tag), self._on_range_of(tag), RANGES_IN,
+                                     event_callbacks=QUIET_IN)
         for spec in self.config.cameras:
             self.create_subscription(PointCloud2, f"{spec.name}/detections", self._on_detections,
                                      RELIABLE)
@@ -241,24 +246,21 @@ class FusionNode(Node):
             self._publish_registration_state()
 
     def _publish_registration_state(self) -> None:
-        """`registration/state`: one status per tag (message: the fused state), latched."""
+        """`registration/state`: one status per tag (message: the fused state), latched. A tag's
+        status is built again only when what it shows has changed (published on every event)."""
         registrars = self.fusion.registration.registrars
         array_msg = DiagnosticArray()
         array_msg.header.stamp = self.get_clock().now().to_msg()
         array_msg.header.frame_id = self.config.world_frame
         for tag_id in self.config.tag_ids:
-            fused, wsn = registrars[(tag_id, "fused")], registrars[(tag_id, "wsn")]
-            status = DiagnosticStatus(name=f"registration: {tag_id}", hardware_id=tag_id,
-                                      message=fused.state)
-            status.level = DiagnosticStatus.WARN if fused.state == UNKNOWN else DiagnosticStatus.OK
-            values = {"tag_id": tag_id}
-            for prefix, registrar in (("", fused), ("wsn_", wsn)):
-                values[f"{prefix}state"] = registrar.state
-                values[f"{prefix}probability"] = ("" if registrar.probability is None
-                                                  else f"{registrar.probability:.4f}")
-                values[f"{prefix}since"] = "" if registrar.since is None else f"{registrar.since:.9f}"
-            status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-            array_msg.status.append(status)
+            shown = tuple((registrar.state, "" if registrar.probability is None
+                           else f"{registrar.probability:.4f}",
+                           "" if registrar.since is None else f"{registrar.since:.9f}")
+                          for registrar in (registrars[(tag_id, "fused")],
+                                            registrars[(tag_id, "wsn")]))
+            if self.registration_shown.get(tag_id, (None,))[0] != shown:
+                self.registration_shown[tag_id] = (shown, _registration_status(tag_id, shown))
+            array_msg.status.append(self.registration_shown[tag_id][1])
         self.registration_pub.publish(array_msg)
 
     def _publish_estimate(self, tag_id: str, which: str, estimate) -> None:
@@ -306,6 +308,8 @@ class FusionNode(Node):
         self.anchors_pub.publish(markers)
 
     def _publish_diagnostics(self) -> None:
+        """One status per tag: its filter's counts, the node's, its own range source's and the
+        cameras' stamp offsets. What every tag's status shares is built once."""
         period, before = self.settings["diagnostics_period"], self.published_at_last_diagnostics
         rates = {f"{which}_updates_per_s": f"{(self.published[which] - before[which]) / period:.1f}"
                  for which in ("fused", "wsn")}
@@ -313,28 +317,33 @@ class FusionNode(Node):
         array_msg = DiagnosticArray()
         array_msg.header.stamp = self.get_clock().now().to_msg()
         now = time.monotonic()
+        offsets = self.fusion.stamps.offsets()
+        ranges = {range_source(tag_id) for tag_id in self.fusion.fused}
+        cameras = {f"stamp_offset_s.{source}": f"{offset:.3f}"  # every source but the ranges
+                   for source, offset in offsets.items() if source not in ranges}
+        shared = _key_values({**self.fusion.counts, **self.counts,
+                              "seconds_since_detection": "never" if self.last_detection is None
+                              else f"{now - self.last_detection:.2f}",
+                              "published_fused": self.published["fused"],
+                              "published_wsn": self.published["wsn"], **rates, **cameras})
         for tag_id, tracker in self.fusion.fused.items():
             last = self.last_range.get(tag_id)
             stale = last is None or now - last >= self.settings["sensor_timeout"]
             status = DiagnosticStatus(name=f"{self.get_name()}: {tag_id}", hardware_id=tag_id)
             status.level = DiagnosticStatus.WARN if stale else DiagnosticStatus.OK
             status.message = "no ranges: predict only" if stale else "tracking"
-            values = {**tracker.counts, **self.fusion.counts, **self.counts,
-                      "initialised": tracker.initialised,
-                      "seconds_since_range": "never" if last is None else f"{now - last:.2f}",
-                      "seconds_since_detection": "never" if self.last_detection is None
-                      else f"{now - self.last_detection:.2f}",
-                      "published_fused": self.published["fused"],
-                      "published_wsn": self.published["wsn"], **rates,
-                      **{f"stamp_offset_s.{source}": f"{offset:.3f}"
-                         for source, offset in self.fusion.stamps.offsets().items()}}
+            values = {**tracker.counts, "initialised": tracker.initialised,
+                      "seconds_since_range": "never" if last is None else f"{now - last:.2f}"}
+            source = range_source(tag_id)
+            if source in offsets:
+                values[f"stamp_offset_s.{source}"] = f"{offsets[source]:.3f}"
             if tracker.initialised:
                 values["sigma_x_m"] = f"{tracker.P[0, 0] ** 0.5:.3f}"
                 values["sigma_y_m"] = f"{tracker.P[2, 2] ** 0.5:.3f}"
             values.update(_range_error_values(self.fusion.wsn[tag_id].range_errors()))
             values.update({f"lever_arm_{key}": f"{value:.3f}"
                            for key, value in tracker.lever_arm().items()})
-            status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+            status.values = _key_values(values) + shared
             array_msg.status.append(status)
         array_msg.status += [camera_check_status(self.get_name(), frame_id, check)
                              for frame_id, check in sorted(self.fusion.camera_checks.items())]
@@ -357,6 +366,26 @@ def camera_check_status(node: str, frame_id: str, check: CameraPoseCheck) -> Dia
         ("state", check.state), ("statistic_chi2", f"{check.statistic:.2f}"),
         ("threshold_chi2", f"{check.chi2:.2f}"), ("mean_offset_px", f"{du:.1f}, {dv:.1f}"))]
     return status
+
+
+def _registration_status(tag_id: str, shown: tuple) -> DiagnosticStatus:
+    """A tag's registration/state status from what its fused and WSN-only registrars show:
+    ((state, probability, since) of each, as text)."""
+    (state, _, _), _ = shown
+    status = DiagnosticStatus(name=f"registration: {tag_id}", hardware_id=tag_id, message=state,
+                              level=DiagnosticStatus.WARN if state == UNKNOWN
+                              else DiagnosticStatus.OK)
+    values = {"tag_id": tag_id}
+    for prefix, (state, probability, since) in zip(("", "wsn_"), shown):
+        values.update({f"{prefix}state": state, f"{prefix}probability": probability,
+                       f"{prefix}since": since})
+    status.values = _key_values(values)
+    return status
+
+
+def _key_values(values: dict) -> list[KeyValue]:
+    """Diagnostic key-value pairs of a dict, as strings."""
+    return [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
 
 
 def _range_error_values(learned: dict[str, dict[str, float]]) -> dict[str, str]:

@@ -58,7 +58,8 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
                                                  first.camera_gate(views.fused.dof))
     cost = np.where(inside, candidates.distances, OUTSIDE_GATE)
     pairs = {int(r): int(c) for r, c in zip(*linear_sum_assignment(cost)) if inside[r, c]}
-    taken = np.array(sorted(pairs.values()), dtype=int)
+    taken = np.zeros(len(boxes), dtype=bool)
+    taken[list(pairs.values())] = True
     updates = []
     for row, (tag, tracker) in enumerate(active):
         column, binding = pairs.get(row), bindings[row]
@@ -67,8 +68,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
             if binding is None:
                 continue
         else:
-            spare = np.flatnonzero(inside[row])
-            spare = spare[~np.isin(spare, taken)]  # rivals no tag took
+            spare = np.flatnonzero(inside[row] & ~taken)  # rivals no tag took
             if integrity.ambiguous_rivals(views.fused.seen(row), column, cost[row, column], spare,
                                           cost[row, spare], tracker.config.camera.ambiguity_chi2):
                 tracker.counts["rejected_detections.ambiguous"] += 1

@@ -280,12 +280,11 @@ class TrackBinding:
             self._contested.update(ended_here)
         if self.track is not None and self.track in tracks.live:
             return tracks.id_array == self.track
-        if not self._contested:
-            return np.ones(len(tracks.ids), dtype=bool)
-        lone = len(self._contested.intersection(tracks.ids)) < 2
-        allowed = np.array([not (lone and t in self._contested) for t in tracks.ids], dtype=bool)
-        if refused := int(np.count_nonzero(~allowed)):
-            self.counts["rejected_detections.maybe_hiding_tag"] += refused
+        allowed = np.ones(len(tracks.ids), dtype=bool)
+        in_view = self._contested.intersection(tracks.ids)
+        if len(in_view) == 1:  # alone: not taken
+            allowed = tracks.id_array != next(iter(in_view))
+            self.counts["rejected_detections.maybe_hiding_tag"] += int(np.count_nonzero(~allowed))
         return allowed
 
     def observe(self, tracks: FrameTracks, chosen: int | None, radio_distance: float = 0.0

@@ -123,7 +123,7 @@ class LiveFusion:
         if m.distance > self.max_range:  # the opt-in extent rule; NaN: the tracker counts it
             self.counts["rejected_ranges.implausible"] += 1
             return []
-        return self._add(m.stamp, RANGE, (tag_id, m), arrival, clock, f"tags/{tag_id}/ranges")
+        return self._add(m.stamp, RANGE, (tag_id, m), arrival, clock, range_source(tag_id))
 
     def add_detections(self, stamp: float, boxes: Sequence[Box], arrival: float,
                        frame_id: str, clock: float | None = None,
@@ -144,7 +144,7 @@ class LiveFusion:
             else:
                 appearance = appearance[np.array(keep, dtype=bool)]
         return self._add(stamp, DETECTIONS, (frame_id, valid, appearance), arrival, clock,
-                         f"{frame_id}/detections")
+                         detections_source(frame_id))
 
     def flush(self, now: float) -> list[Output]:
         """Apply every queued measurement that has waited the reorder window (arrival clock)."""
@@ -265,6 +265,16 @@ class LiveFusion:
     def _moved(self, tags: Sequence[str], stamp: float) -> None:
         for tag in tags:
             self.last_applied[tag] = max(stamp, self.last_applied.get(tag, -math.inf))
+
+
+def range_source(tag_id: str) -> str:
+    """The name a tag's ranges have as a stamp source (module stamps)."""
+    return f"tags/{tag_id}/ranges"
+
+
+def detections_source(frame_id: str) -> str:
+    """The name a camera's detections have as a stamp source (module stamps)."""
+    return f"{frame_id}/detections"
 
 
 def _camera_checks(config: FusionConfig) -> dict[str, CameraPoseCheck]:

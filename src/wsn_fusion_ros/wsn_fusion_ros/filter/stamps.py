@@ -51,13 +51,14 @@ class StampPolicy:
         clock.offsets.append(now - stamp)
         if len(clock.offsets) < SETTLE_MESSAGES and clock.settled is None:
             return UNSETTLED
-        expected = now - clock.offset
+        offset = clock.offset
+        expected = now - offset
         if stamp - expected > self.max_future_s:
             return FUTURE
         if expected - stamp > self.max_age_s:
             return STALE
-        jumped = clock.settled is not None and abs(clock.offset - clock.settled) > self.max_age_s
-        clock.settled = clock.offset
+        jumped = clock.settled is not None and abs(offset - clock.settled) > self.max_age_s
+        clock.settled = offset
         return JUMPED if jumped else ACCEPTED
 
     def restart(self, source: str, stamp: float, now: float) -> None:

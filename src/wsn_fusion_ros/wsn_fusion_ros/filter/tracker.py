@@ -171,7 +171,9 @@ class TagTracker:
         """The state predicted to `stamp` without changing the filter (None before the start)."""
         if not self.initialised:
             return None
-        x, P = motion.predict(self.x, self.P, max(0.0, stamp - self.stamp),
+        if stamp <= self.stamp:  # no time to predict over: the state itself (predict is exact at 0)
+            return Estimate(self.stamp, self.x, self.P, False)
+        x, P = motion.predict(self.x, self.P, stamp - self.stamp,
                               self.config.process_noise_q, self.errors.decay, self.errors.noise)
         return Estimate(max(stamp, self.stamp), x, P, False)
 
@@ -658,10 +660,10 @@ def _predicted_together(filters: Sequence[TagTracker], stamp: float) -> Priors:
     """`TagTracker.predicted` of started filters of one layout, all at once, stacked."""
     first = filters[0]
     last = np.array([f.stamp for f in filters])
-    states, covariances = motion.predict_each(
-        np.stack([f.x for f in filters]), np.stack([f.P for f in filters]),
+    states, covariances = motion.predict_each(  # np.array stacks in C; np.stack in Python
+        np.array([f.x for f in filters]), np.array([f.P for f in filters]),
         np.maximum(0.0, stamp - last), first.config.process_noise_q,
-        first.errors.decay, np.stack([f.errors.noise for f in filters]))
+        first.errors.decay, np.array([f.errors.noise for f in filters]))
     return Priors(np.maximum(stamp, last), states, covariances)
 
 
