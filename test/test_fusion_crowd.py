@@ -265,6 +265,12 @@ def test_a_track_that_passed_two_frames_in_a_row_near_the_radio_estimate_is_used
     assert [patient.observe(one, 7, 0.2) for _ in range(3)] == [False, False, True]
 
 
+def _offered(binding: TrackBinding, tracks: FrameTracks) -> list[bool]:
+    """TrackBinding.allowed as a list of every box (None: all of them)."""
+    allowed = binding.allowed(tracks)
+    return [True] * len(tracks.ids) if allowed is None else allowed.tolist()
+
+
 def test_the_one_box_left_where_the_tags_track_met_another_is_not_taken_while_alone():
     """The tag walks behind another person: their tracks meet in one box, which may be the other
     person with the tag hidden behind; that track is not used while it is the only one of the
@@ -272,19 +278,19 @@ def test_the_one_box_left_where_the_tags_track_met_another_is_not_taken_while_al
     chooses), and its boxes are free again once it splits."""
     binding = TrackBinding(confirm_frames=2, release_misses=3, unbound_limit=0.5)
     both = FrameTracks([1, 2], frozenset({1, 2}))
-    assert binding.allowed(both).tolist() == [True, True]
+    assert _offered(binding, both) == [True, True]
     binding.observe(both, 1, 0.1)
     binding.allowed(both)
     assert binding.observe(both, 1, 0.1) and binding.track == 1
     met = FrameTracks([3], frozenset({3}), {3: frozenset({1, 2})})
-    assert binding.allowed(met).tolist() == [False]
+    assert _offered(binding, met) == [False]
     binding.observe(met, None)
     alone = FrameTracks([3], frozenset({3}))
-    assert binding.allowed(alone).tolist() == [False]
+    assert _offered(binding, alone) == [False]
     beside = FrameTracks([3, 4], frozenset({3, 4}))
-    assert binding.allowed(beside).tolist() == [False, True]
+    assert _offered(binding, beside) == [False, True]
     split = FrameTracks([5, 6], frozenset({5, 6}))  # track 3 ended where it parted in two
-    assert binding.allowed(split).tolist() == [True, True]
+    assert _offered(binding, split) == [True, True]
     assert binding.counts["rejected_detections.maybe_hiding_tag"] == 3
     assert binding.counts["camera_tracks.bound"] == 1
 
@@ -318,13 +324,13 @@ def test_a_binding_goes_on_through_a_meeting_that_left_everyone_in_view():
                               {new: frozenset({new - 2, new - 1}),
                                new + 1: frozenset({new - 2, new - 1})})
         assert swapped.successors(new - 2) == {new, new + 1}
-        assert binding.allowed(swapped).tolist() == [True, True]
+        assert _offered(binding, swapped) == [True, True]
         assert binding.observe(swapped, new + 1) and binding.track == new + 1
         binding.observe(FrameTracks([new, new + 1], frozenset({new, new + 1})), new + 1)
     assert binding.counts["camera_tracks.followed"] == 3
     merged = FrameTracks([20], frozenset({20}), {20: frozenset({7, 8})})
     assert merged.successors(8) == frozenset()
-    assert binding.allowed(merged).tolist() == [False]
+    assert _offered(binding, merged) == [False]
     assert not binding.observe(merged, None) and binding.track is None
 
 
@@ -334,7 +340,7 @@ def test_binding_waits_out_a_missed_person_instead_of_taking_the_neighbour():
     assert not binding.observe(both, 1)  # first frame of the streak
     assert binding.observe(both, 1)  # bound to track 1
     hidden = FrameTracks([2], frozenset({1, 2}))  # track 1's person missed, track 2 in view
-    assert binding.allowed(hidden).tolist() == [False]
+    assert _offered(binding, hidden) == [False]
     assert not binding.observe(hidden, None) and binding.track == 1  # waits, keeps the binding
     assert not binding.observe(both, None) and not binding.observe(both, None)  # fails the gates
     assert binding.track is None  # released after two failures in a row
@@ -549,7 +555,7 @@ def _crossing(with_looks: bool) -> tuple[TrackBinding, list[tuple[float, int | N
         names, boxes = list(people), list(people.values())
         looks = np.array([_look(0 if n == "tagged" else 5, rng) for n in names])
         tracks = tracker.update(10.0 + t, boxes, looks if with_looks else None)
-        allowed = binding.allowed(tracks)
+        allowed = _offered(binding, tracks)
         tag_u = 100.0 + 40.0 * t
         near = [(abs(b.u - tag_u), i) for i, b in enumerate(boxes) if allowed[i]
                 and abs(b.u - tag_u) < 50.0]

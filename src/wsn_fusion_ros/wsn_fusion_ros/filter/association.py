@@ -49,8 +49,8 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         if tracker.camera_stopped(frame_id, views.view(row)[1] if _stops(tracker, frame_id)
                                   else None):
             offered[row] = False  # the camera's pose check stopped it: outside every gate
-        elif bindings[row] is not None:
-            offered[row] = bindings[row].allowed(tracks)
+        elif bindings[row] is not None and (allowed := bindings[row].allowed(tracks)) is not None:
+            offered[row] = allowed
     radio_gates = [tracker.config.gate_camera_radio_chi2 if binding else 0.0
                    for tracker, binding in zip(filters, bindings)]
     candidates = frame_candidates(filters, views, offered, radio_gates)

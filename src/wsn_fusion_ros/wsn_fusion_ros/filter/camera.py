@@ -123,9 +123,9 @@ class CameraModel:
         p_cam = np.asarray(point_world, dtype=float) @ self.R.T + self.t
         X, Y, Z = p_cam[..., 0], p_cam[..., 1], p_cam[..., 2]
         fx, fy = self.K[0, 0], self.K[1, 1]
-        zero = np.zeros_like(Z)
-        d_pixel_d_cam = np.stack([np.stack([fx / Z, zero, -fx * X / Z**2], axis=-1),
-                                  np.stack([zero, fy / Z, -fy * Y / Z**2], axis=-1)], axis=-2)
+        d_pixel_d_cam = np.zeros(Z.shape + (2, 3))
+        d_pixel_d_cam[..., 0, 0], d_pixel_d_cam[..., 0, 2] = fx / Z, -fx * X / Z**2
+        d_pixel_d_cam[..., 1, 1], d_pixel_d_cam[..., 1, 2] = fy / Z, -fy * Y / Z**2
         return d_pixel_d_cam @ self.R
 
     def image_plane_direction(self) -> np.ndarray:

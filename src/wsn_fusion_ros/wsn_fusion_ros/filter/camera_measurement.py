@@ -70,7 +70,8 @@ class BoxObservations(NamedTuple):
     """Every box of a frame as an observation from one predicted state: innovation rows (n x m)
     and the H and R they share; problems[i] is why box i cannot be one (an index into PROBLEMS,
     USABLE when it can); distances[i] is box i's squared Mahalanobis distance y^T S^-1 y, with
-    S = H P H^T + R (Eq. 3) for the predicted covariance P."""
+    S = H P H^T + R (Eq. 3) for the predicted covariance P (infinite for a box with a
+    problem)."""
 
     innovations: np.ndarray
     H: np.ndarray
@@ -152,7 +153,10 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray
             spread[lever.walking] = config.lever_arm_sway
         offset = J @ J.transpose(0, 2, 1) * (spread**2)[:, None, None]
         R = np.eye(2) * config.sigma_pixels**2 + offset
-        innovations = frame.pixels[None, :, :] - predicted[:, None, :]
+        innovations = np.empty((count, len(frame.pixels), 2))
+        for axis in range(2):  # per axis: broadcasting over a last axis of 2 is slow in numpy
+            np.subtract(frame.pixels[None, :, axis], predicted[:, axis, None],
+                        out=innovations[:, :, axis])
     else:
         points = camera.back_project(frame.pixels[None, :, :], depth[:, None, None])
         if config.measurement == "paper":
@@ -167,7 +171,8 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray
             innovations = ((points[:, :, :2] - states[:, None, POSITION_COLUMNS]) @ direction
                            )[:, :, None]
     distances = ekf.mahalanobis_squared_each(*(np.ascontiguousarray(a, dtype=float)
-                                               for a in (innovations, H, covariances, R)))
+                                               for a in (innovations, H, covariances, R)),
+                                             problems == USABLE)
     return FrameObservations(innovations, H, R, problems, distances, frame, camera_frame)
 
 

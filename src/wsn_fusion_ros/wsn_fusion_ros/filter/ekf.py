@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit
 from scipy.stats import chi2
 
-from .linalg import matmul, matvec, solve_spd
+from .linalg import cholesky, matmul, matvec, solve_cholesky, solve_spd
 
 
 @njit(cache=True)
@@ -26,15 +26,55 @@ def mahalanobis_squared(innovations: np.ndarray, S: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _sparse_innovation_covariance(P, H, R):  # pragma: no cover  (compiled by numba)
+    """`innovation_covariance` over the columns where H is not zero (a box sees a tag's
+    position and lever arm, not its range errors): the same sums in the same order, less the
+    terms that are exactly zero."""
+    m, n = H.shape
+    columns = np.empty(n, dtype=np.int64)
+    used = 0
+    for j in range(n):
+        for i in range(m):
+            if H[i, j] != 0.0:
+                columns[used] = j
+                used += 1
+                break
+    HP = np.zeros((m, used))
+    for i in range(m):
+        for a in range(used):
+            h = H[i, columns[a]]
+            for b in range(used):
+                HP[i, b] += h * P[columns[a], columns[b]]
+    S = np.zeros((m, m))
+    for i in range(m):
+        for j in range(m):
+            for b in range(used):
+                S[i, j] += HP[i, b] * H[j, columns[b]]
+            S[i, j] += R[i, j]
+    return S
+
+
+@njit(cache=True)
 def mahalanobis_squared_each(innovations: np.ndarray, H: np.ndarray, P: np.ndarray,
-                             R: np.ndarray) -> np.ndarray:
+                             R: np.ndarray, wanted: np.ndarray) -> np.ndarray:
     """Squared Mahalanobis distances (filters x rows) of several filters' innovations (filters x
-    rows x m, the rows of one filter sharing its H, P and R), each with S = H P H^T + R (Eq. 3):
-    a camera frame's boxes as every tag sees them, in one compiled call."""
-    distances = np.empty(innovations.shape[:2])
-    for k in range(innovations.shape[0]):
-        S = innovation_covariance(P[k], H[k], R[k])
-        distances[k] = mahalanobis_squared(np.ascontiguousarray(innovations[k]), S)
+    rows x m, the rows of one filter sharing its H, P and R), each with S = H P H^T + R (Eq. 3),
+    where `wanted` (filters x rows) and infinite elsewhere: a camera frame's boxes as every tag
+    sees them, in one compiled call (S factored once per filter, nothing allocated per row)."""
+    count, rows, m = innovations.shape
+    distances = np.full((count, rows), np.inf)
+    y = np.empty(m)
+    for k in range(count):
+        L = cholesky(_sparse_innovation_covariance(P[k], H[k], R[k]))
+        for row in range(rows):
+            if not wanted[k, row]:
+                continue
+            y[:] = innovations[k, row]
+            solve_cholesky(L, y)
+            d = 0.0
+            for i in range(m):
+                d += innovations[k, row, i] * y[i]
+            distances[k, row] = d
     return distances
 
 

@@ -93,9 +93,11 @@ def shifts(tracks: Sequence[_Track], stamp: float, boxes: Sequence[Box]) -> np.n
     """How far each box is from each track's predicted box (tracks x boxes): the centre distance
     in the track's box heights (its centre moved on at its velocity to `stamp`), infinite where
     the heights differ by more than a factor MAX_HEIGHT_RATIO."""
-    predicted = np.array([(t.box.u + t.velocity[0] * (stamp - t.stamp),
-                           t.box.v + t.velocity[1] * (stamp - t.stamp), t.box.height)
-                          for t in tracks]).reshape(-1, 3)
+    known = np.array([(t.box.u, t.box.v, t.box.height, *t.velocity, t.stamp) for t in tracks]
+                     ).reshape(-1, 6)
+    ahead = stamp - known[:, 5]
+    predicted = np.column_stack([known[:, 0] + known[:, 3] * ahead,
+                                 known[:, 1] + known[:, 4] * ahead, known[:, 2]])
     return _centre_shifts(predicted, _centres(boxes))
 
 
@@ -139,10 +141,14 @@ def doubtful_links(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray
     return doubtful
 
 
-def _seen_together(tracks: Sequence[_Track]) -> frozenset[int]:
-    """The ids of the tracks seen last, on the same frame."""
-    last = max((t.stamp for t in tracks), default=0.0)
-    return frozenset(t.track_id for t in tracks if t.stamp == last)
+def _met(tracks: Sequence[_Track], near: np.ndarray) -> list[frozenset[int]]:
+    """Per column of `near` (tracks x boxes: which tracks each box could have continued), the ids
+    of those tracks seen last, on the same frame (empty for a column without any)."""
+    stamps = np.array([t.stamp for t in tracks])
+    latest = np.where(near, stamps[:, None], -np.inf).max(axis=0, initial=-np.inf)
+    together = near & (stamps[:, None] == latest[None, :])
+    ids = np.array([t.track_id for t in tracks], dtype=np.int64)
+    return [frozenset(ids[rows].tolist()) for rows in together.T]
 
 
 def _reshaped(before: Sequence[Box], after: Sequence[Box]) -> np.ndarray:
@@ -205,8 +211,9 @@ class BoxTracker:
             del self.tracks[live[row].track_id]  # stale copy lingers to spoil the next frames
         for column in np.flatnonzero(ids == 0):
             ids[column] = self._start(stamp, boxes[column], looks[column])
-        met = {int(ids[column]): _seen_together([live[row] for row in np.flatnonzero(near)])
-               for column, near in zip(columns[doubtful], near_doubtful.T & broken)}
+        near = near_doubtful & broken[:, None]
+        several = np.flatnonzero(near.sum(axis=0) > 1)  # a meeting needs two tracks at least
+        met = dict(zip(ids[columns[doubtful][several]].tolist(), _met(live, near[:, several])))
         return FrameTracks([int(k) for k in ids], frozenset(self.tracks),
                            {k: v for k, v in met.items() if len(v) > 1},
                            {k: t.look for k, t in self.tracks.items() if t.look is not None}, stamp)
@@ -268,23 +275,23 @@ class TrackBinding:
         self._lost_look: np.ndarray | None = None  # that of a bound track that ended unresolved
         self._lost_at = -np.inf  # when it ended, s
 
-    def allowed(self, tracks: FrameTracks) -> np.ndarray:
-        """Which boxes of a frame the tag may use: the bound track's; while unbound, any but the
-        one track left where the tag's bound track met another person and fewer boxes came out
-        than went in (the tag may be hidden behind that person) unless another such track is in
-        view too."""
-        self._contested = {t for t in self._contested if t in tracks.live}
+    def allowed(self, tracks: FrameTracks) -> np.ndarray | None:
+        """Which boxes of a frame the tag may use (None: every one): the bound track's; while
+        unbound, any but the one track left where the tag's bound track met another person and
+        fewer boxes came out than went in (the tag may be hidden behind that person) unless
+        another such track is in view too."""
+        if self._contested:
+            self._contested = {t for t in self._contested if t in tracks.live}
         own = self._last_chosen if self.track is None else self.track
-        ended_here = tracks.started_where(own) if own is not None else []
-        if ended_here and not tracks.successors(own):
+        if own is not None and (ended_here := tracks.started_where(own)) and not tracks.successors(own):
             self._contested.update(ended_here)
         if self.track is not None and self.track in tracks.live:
             return tracks.id_array == self.track
-        allowed = np.ones(len(tracks.ids), dtype=bool)
-        in_view = self._contested.intersection(tracks.ids)
-        if len(in_view) == 1:  # alone: not taken
-            allowed = tracks.id_array != next(iter(in_view))
-            self.counts["rejected_detections.maybe_hiding_tag"] += int(np.count_nonzero(~allowed))
+        in_view = self._contested.intersection(tracks.ids) if self._contested else ()
+        if len(in_view) != 1:
+            return None
+        allowed = tracks.id_array != next(iter(in_view))  # alone: not taken
+        self.counts["rejected_detections.maybe_hiding_tag"] += int(np.count_nonzero(~allowed))
         return allowed
 
     def observe(self, tracks: FrameTracks, chosen: int | None, radio_distance: float = 0.0

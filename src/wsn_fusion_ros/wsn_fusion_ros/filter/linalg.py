@@ -30,8 +30,8 @@ def matvec(A: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def solve_spd(S: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """S^-1 B for a symmetric positive definite S (an innovation covariance), by Cholesky."""
+def cholesky(S: np.ndarray) -> np.ndarray:
+    """The lower-triangular L with L L^T = S, for a symmetric positive definite S."""
     n = S.shape[0]
     L = np.zeros((n, n))
     for i in range(n):
@@ -40,16 +40,33 @@ def solve_spd(S: np.ndarray, B: np.ndarray) -> np.ndarray:
             for k in range(j):
                 value -= L[i, k] * L[j, k]
             L[i, j] = np.sqrt(value) if i == j else value / L[j, j]
+    return L
+
+
+@njit(cache=True)
+def solve_cholesky(L: np.ndarray, x: np.ndarray) -> None:
+    """Overwrite the vector x with S^-1 x, S = L L^T (forward, then back substitution)."""
+    n = L.shape[0]
+    for i in range(n):
+        value = x[i]
+        for k in range(i):
+            value -= L[i, k] * x[k]
+        x[i] = value / L[i, i]
+    for i in range(n - 1, -1, -1):
+        value = x[i]
+        for k in range(i + 1, n):
+            value -= L[k, i] * x[k]
+        x[i] = value / L[i, i]
+
+
+@njit(cache=True)
+def solve_spd(S: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """S^-1 B for a symmetric positive definite S (an innovation covariance), by Cholesky."""
+    L = cholesky(S)
     X = B.copy()
-    for column in range(B.shape[1]):
-        for i in range(n):
-            value = X[i, column]
-            for k in range(i):
-                value -= L[i, k] * X[k, column]
-            X[i, column] = value / L[i, i]
-        for i in range(n - 1, -1, -1):
-            value = X[i, column]
-            for k in range(i + 1, n):
-                value -= L[k, i] * X[k, column]
-            X[i, column] = value / L[i, i]
+    column = np.empty(S.shape[0])
+    for j in range(B.shape[1]):
+        column[:] = X[:, j]
+        solve_cholesky(L, column)
+        X[:, j] = column
     return X

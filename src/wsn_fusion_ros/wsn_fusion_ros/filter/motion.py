@@ -40,35 +40,54 @@ def predict(x: np.ndarray, P: np.ndarray, dt: float, q: float, error_decay: np.n
     as row and column operations in O(n^2) rather than two dense products (compiled: numpy's
     per-call overhead dominates small matrices).
     """
+    x_new, P_new = np.empty_like(x), np.empty_like(P)
+    _predict_into(x, P, dt, q, error_decay, error_noise, x_new, P_new)
+    return x_new, P_new
+
+
+@njit(cache=True)
+def _predict_into(x, P, dt, q, error_decay, error_noise, x_new, P_new):  # pragma: no cover
+    """`predict` written into x_new and P_new: the row operations of F P, then the column
+    operations of (F P) F^T, in place (each reads only rows and columns it leaves as they were)."""
     n = x.shape[0]
-    phi = np.ones(n)
-    extra = np.zeros(n)
+    x_new[:] = x
+    P_new[:, :] = P
     for k in range(n - STATE_DIM):
         rate = error_decay[k]
         if rate > 0.0:
-            phi[STATE_DIM + k] = np.exp(-dt * rate)
-            extra[STATE_DIM + k] = error_noise[k] * (1.0 - np.exp(-2.0 * dt * rate))
-        else:
-            extra[STATE_DIM + k] = error_noise[k] * dt
-    x_new = x * phi
+            x_new[STATE_DIM + k] *= np.exp(-dt * rate)
     x_new[0] += dt * x[1]
     x_new[2] += dt * x[3]
-    FP = P.copy()
     for j in range(n):
-        FP[0, j] += dt * P[1, j]
-        FP[2, j] += dt * P[3, j]
-        for i in range(STATE_DIM, n):
-            FP[i, j] *= phi[i]
-    P_new = FP.copy()
+        P_new[0, j] += dt * P[1, j]
+        P_new[2, j] += dt * P[3, j]
+    for k in range(n - STATE_DIM):
+        rate = error_decay[k]
+        if rate > 0.0:
+            phi = np.exp(-dt * rate)
+            for j in range(n):
+                P_new[STATE_DIM + k, j] *= phi
     for i in range(n):
-        P_new[i, 0] += dt * FP[i, 1]
-        P_new[i, 2] += dt * FP[i, 3]
-        for j in range(STATE_DIM, n):
-            P_new[i, j] *= phi[j]
-    P_new[:STATE_DIM, :STATE_DIM] += process_noise(dt, q)
-    for i in range(STATE_DIM, n):
-        P_new[i, i] += extra[i]
-    return x_new, P_new
+        P_new[i, 0] += dt * P_new[i, 1]
+        P_new[i, 2] += dt * P_new[i, 3]
+    for k in range(n - STATE_DIM):
+        rate = error_decay[k]
+        if rate > 0.0:
+            phi = np.exp(-dt * rate)
+            for i in range(n):
+                P_new[i, STATE_DIM + k] *= phi
+    position, cross, velocity = q * dt**3 / 3.0, q * dt**2 / 2.0, q * dt  # Q of Eq. 10
+    for i in (0, 2):
+        P_new[i, i] += position
+        P_new[i, i + 1] += cross
+        P_new[i + 1, i] += cross
+        P_new[i + 1, i + 1] += velocity
+    for k in range(n - STATE_DIM):
+        rate = error_decay[k]
+        if rate > 0.0:
+            P_new[STATE_DIM + k, STATE_DIM + k] += error_noise[k] * (1.0 - np.exp(-2.0 * dt * rate))
+        else:
+            P_new[STATE_DIM + k, STATE_DIM + k] += error_noise[k] * dt
 
 
 @njit(cache=True)
@@ -80,8 +99,8 @@ def predict_each(states: np.ndarray, covariances: np.ndarray, dts: np.ndarray, q
     frame predicts every tag)."""
     predicted, spread = np.empty_like(states), np.empty_like(covariances)
     for k in range(states.shape[0]):
-        predicted[k], spread[k] = predict(states[k], covariances[k], dts[k], q, error_decay,
-                                          error_noises[k])
+        _predict_into(states[k], covariances[k], dts[k], q, error_decay, error_noises[k],
+                      predicted[k], spread[k])
     return predicted, spread
 
 

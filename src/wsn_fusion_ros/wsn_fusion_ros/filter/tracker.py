@@ -219,8 +219,8 @@ class TagTracker:
         if self.camera_stopped(frame_id, twin):
             return None
         offered = np.ones((1, len(boxes)), dtype=bool)
-        if binding is not None:
-            offered[0] = binding.allowed(tracks)
+        if binding is not None and (allowed := binding.allowed(tracks)) is not None:
+            offered[0] = allowed
         candidates = frame_candidates([self], views, offered,
                                       [self.config.gate_camera_radio_chi2]).of(0)
         chosen = self._unambiguous_best(view.seen, candidates)
@@ -779,4 +779,4 @@ def compile_kernels() -> None:
     ekf.update(x, P, *camera_rows)
     ekf.mahalanobis_squared(camera_rows[0][None, :], ekf.innovation_covariance(P, *camera_rows[1:]))
     ekf.mahalanobis_squared_each(camera_rows[0][None, None, :], camera_rows[1][None], P[None],
-                                 camera_rows[2][None])
+                                 camera_rows[2][None], np.ones((1, 1), dtype=bool))
