@@ -301,6 +301,9 @@ class TrackBinding:
         from the radio twin. Returns True when the tag may be updated with that box now (bound
         to it). A frame without the bound track's box (its person missed) neither counts nor
         binds."""
+        idle = self.track is None and self._streak_track is None and not self._streak
+        if chosen is None and idle:
+            return False  # nothing chosen, nothing bound, no streak: nothing to record
         if self.track is not None and self.track not in tracks.live:
             if chosen is not None and chosen in tracks.successors(self.track):
                 self.track = chosen  # the people are all in view: the radio tells which is whose

@@ -78,6 +78,16 @@ class RegistrationConfig:
         return [self.zones[name] for name in self.interior]
 
     @cached_property
+    def enter_log_odds(self) -> float:
+        """logit(enter_probability)."""
+        return _logit(self.enter_probability)
+
+    @cached_property
+    def leave_log_odds(self) -> float:
+        """logit(leave_probability)."""
+        return _logit(self.leave_probability)
+
+    @cached_property
     def packed_interior(self) -> Polygons:
         """The interior polygons packed for the kernels."""
         return pack_polygons(self.interior_polygons)
@@ -396,7 +406,8 @@ class Registrar:
         dt = 0.0
         if self._last is not None:
             dt = max(stamp - self._last[0], 0.0)
-            self._door_test(stamp, point, probability, inside)
+            if inside is None or inside != self._last[3]:  # the boundary may have been crossed
+                self._door_test(stamp, point, probability, inside)
         self._last = (stamp, point, probability, inside)
         if point is not None:
             self._path.append((stamp, point))
@@ -405,8 +416,7 @@ class Registrar:
         cap = cfg.max_log_odds
         p = min(max(probability, 1e-300), 1.0)
         log_odds = cap if p >= 1.0 else max(-cap, min(cap, math.log(p) - math.log1p(-p)))
-        rates = {INSIDE: log_odds - _logit(cfg.enter_probability),
-                 OUTSIDE: _logit(cfg.leave_probability) - log_odds}
+        rates = {INSIDE: log_odds - cfg.enter_log_odds, OUTSIDE: cfg.leave_log_odds - log_odds}
         target = None
         for side, rate in rates.items():
             if not self._may_go(side):
