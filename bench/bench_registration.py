@@ -51,9 +51,11 @@ from wsn_fusion_ros.sim.tram import AISLE_X, DOOR_WIDTH, DOORS_Y
 
 TAGS, RATE, FPS, CYCLE_S = 150, 10.0, 10.0, 40.0
 WARM_UP_TICKS = 40  # 4 s: the in-process timing leaves out the tags' start (multilateration)
+CORE_REPEATS = 3  # in-process timings, the best of which is reported
 SETTLE_S, END_MARGIN_S = 4.0, 3.0  # s: crossings scored from the start + SETTLE_S to the end - END_MARGIN_S
 CAMERAS = ("camera", "door_1", "door_2", "door_3")  # the front camera and three door cameras
 BODY_HEIGHT, IMAGE = 1.75, (640, 480)
+KEEPS_UP_CPU = 0.95  # share of a core: a node above it has no headroom left on a busy computer
 EVENTS_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE,
                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 # cycle phases (fraction of CYCLE_S): platform, walk in, inside, walk out, platform
@@ -394,11 +396,50 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 20, profile: st
             "core_share": per_range * count * RATE + per_frame * len(models) * FPS}
 
 
+def best_of(timings: list[dict]) -> dict:
+    """The least CPU per range and per frame of repeated in-process timings (a busy machine
+    only ever adds), and the core share they need."""
+    best = dict(timings[0], per_range=min(t["per_range"] for t in timings),
+                per_frame=min(t["per_frame"] for t in timings))
+    best["core_share"] = (best["per_range"] * best["tags_n"] * RATE
+                          + best["per_frame"] * best["cameras"] * FPS)
+    return best
+
+
 def percentile(values: list[float], q: float) -> float:
     if not values:
         return float("nan")
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, int(math.ceil(q / 100 * len(ordered))) - 1)]
+
+
+def not_applied(run: dict) -> int:
+    """Ranges published and never applied, beyond those that only teach the stamp policy."""
+    return run["ranges"] - run["accepted"] - run["unsettled"]
+
+
+def keeps_up(run: dict) -> bool:
+    """Whether the run's fusion_node processes kept up: every range applied, each below
+    KEEPS_UP_CPU of a core."""
+    return not_applied(run) == 0 and max(run["cpu"]) < KEEPS_UP_CPU
+
+
+def where_one_node_stops(runs: list[dict]) -> list[str]:
+    """A sentence per load with one shard: whether one node keeps up, and what sharding did."""
+    lines = []
+    for r in (r for r in runs if r["shards"] == 1):
+        load = f"{r['tags_n']} tags × {r['cameras']} cameras"
+        verdict = (f"one fusion_node keeps up ({r['cpu'][0]:.0%} of a core)" if keeps_up(r) else
+                   f"one fusion_node does not keep up ({r['cpu'][0]:.0%} of a core, "
+                   f"{not_applied(r)} ranges not applied)")
+        sharded = [s for s in runs if s["shards"] > 1 and (s["tags_n"], s["cameras"])
+                   == (r["tags_n"], r["cameras"])]
+        for s in sharded:
+            verdict += (f"; {s['shards']} shards {'keep' if keeps_up(s) else 'do not keep'} up "
+                        f"({' + '.join(f'{c:.0%}' for c in s['cpu'])}, {not_applied(s)} not "
+                        "applied)")
+        lines.append(f"- {load}: {verdict}.")
+    return ["", *lines] if lines else []
 
 
 def report(runs: list[dict], core: list[dict], command: str) -> str:
@@ -419,18 +460,18 @@ def report(runs: list[dict], core: list[dict], command: str) -> str:
         "that confirmed it (`confirmed_stamp`).",
         "",
         "| tags × cameras | shards | ranges published | applied | rejected (of them stamp settling) | dropped late | "
-        "not applied | camera frames (boxes) | fusion_node CPU | harness CPU | sender behind "
-        "| crossing events / door crossings | range → event p50 / p99 / max |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "not applied | camera frames (boxes) | fusion_node CPU | keeps up | harness CPU | "
+        "sender behind | crossing events / door crossings | range → event p50 / p99 / max |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
-        not_applied = r["ranges"] - r["accepted"] - r["unsettled"]
         cpu = " + ".join(f"{c * 100:.0f} %" for c in r["cpu"])
         lat = r["latencies"]
         lines.append(
             f"| {r['tags_n']} × {r['cameras']} | {r['shards']} | {r['ranges']} | {r['accepted']} | {r['rejected']} "
-            f"({r['unsettled']}) | {r['dropped_late']} | {not_applied} | {r['frames']} "
-            f"({r['boxes']}) | {cpu} | {r['harness_cpu'] * 100:.0f} % | {r['behind']:.2f} s | "
+            f"({r['unsettled']}) | {r['dropped_late']} | {not_applied(r)} | {r['frames']} "
+            f"({r['boxes']}) | {cpu} | {'yes' if keeps_up(r) else 'no'} | "
+            f"{r['harness_cpu'] * 100:.0f} % | {r['behind']:.2f} s | "
             f"{r['events']} / {r['crossings']} | {percentile(lat, 50) * 1e3:.0f} / "
             f"{percentile(lat, 99) * 1e3:.0f} / {max(lat, default=float('nan')) * 1e3:.0f} ms |")
     lines += ["", "`not applied` = published − applied − the first ranges of each tag that only "
@@ -438,11 +479,14 @@ def report(runs: list[dict], core: list[dict], command: str) -> str:
               f"`crossing events / door crossings`: fused boarded/alighted events of a door "
               f"crossing (not a first determination) whose crossing stamp is from {SETTLE_S:.0f} s "
               f"after the start to {END_MARGIN_S:.0f} s before the end, and the tags' true "
-              "crossings in that window. Latency is over those events."]
+              "crossings in that window. Latency is over those events. `keeps up`: no range "
+              f"left unapplied and every shard below {KEEPS_UP_CPU:.0%} of a core."]
+    lines += where_one_node_stops(runs)
     if core:
         lines += ["", "The same load straight into the fusion core in this process (LiveFusion, no "
-                  "ROS; CPU time per measurement over 2 s after 4 s of warm-up, the core share that 10 Hz "
-                  "ranges and 10 fps per camera need):", "",
+                  "ROS; CPU time per measurement over 2 s after 4 s of warm-up, the best of "
+                  f"{CORE_REPEATS} runs, and the core share that 10 Hz ranges and 10 fps per "
+                  "camera need):", "",
                   "| tags × cameras | per range (ranges + registration) | per camera frame "
                   "(association, image tracks, updates) | core share needed |",
                   "|---|---|---|---|"]
@@ -455,10 +499,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="20 s instead of 60 s")
     parser.add_argument("--seconds", type=float, help="sending time, s (default 60)")
-    parser.add_argument("--runs", nargs="+", default=[f"{TAGS}x0x1", f"{TAGS}x4x1", f"{TAGS}x4x2"],
-                        help="runs TAGSxCAMERASxSHARDS (default 150x0x1 150x4x1 150x4x2)")
-    parser.add_argument("--core", nargs="*", default=[f"{TAGS}x0", f"{TAGS}x1", f"{TAGS}x4"],
-                        help="in-process timings TAGSxCAMERAS (default 150x0 150x1 150x4)")
+    parser.add_argument("--runs", nargs="+", default=[f"{TAGS}x0x1", f"{TAGS}x4x1", f"{TAGS}x4x2",
+                                                      f"{2 * TAGS}x4x1", f"{2 * TAGS}x4x2"],
+                        help="runs TAGSxCAMERASxSHARDS (default 150x0x1 150x4x1 150x4x2 300x4x1 "
+                             "300x4x2)")
+    parser.add_argument("--core", nargs="*", default=[f"{TAGS}x0", f"{TAGS}x1", f"{TAGS}x4",
+                                                      f"{2 * TAGS}x4"],
+                        help="in-process timings TAGSxCAMERAS (default 150x0 150x1 150x4 300x4)")
     parser.add_argument("--profile", metavar="TAGSxCAMERAS",
                         help="only profile the in-process load (cProfile, on stderr)")
     parser.add_argument("--sort", default="cumulative", choices=("cumulative", "tottime"),
@@ -484,7 +531,7 @@ def main() -> int:
             for run in args.core:
                 tags, cameras = (int(v) for v in run.split("x"))
                 print(f"in process {run} ...", file=sys.stderr, flush=True)
-                core.append(in_process(tags, cameras, out))
+                core.append(best_of([in_process(tags, cameras, out) for _ in range(CORE_REPEATS)]))
         except RuntimeError as error:
             for log in sorted(out.glob("*.log")):
                 sys.stderr.write(f"--- {log.name}\n{log.read_text()[-2000:]}")
