@@ -56,6 +56,7 @@ SETTLE_S, END_MARGIN_S = 4.0, 3.0  # s: crossings scored from the start + SETTLE
 CAMERAS = ("camera", "door_1", "door_2", "door_3")  # the front camera and three door cameras
 BODY_HEIGHT, IMAGE = 1.75, (640, 480)
 KEEPS_UP_CPU = 0.95  # share of a core: a node above it has no headroom left on a busy computer
+SENDER_LATE_S = 1.0  # s: a sender this far behind its schedule did not offer the load
 EVENTS_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE,
                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 # cycle phases (fraction of CYCLE_S): platform, walk in, inside, walk out, platform
@@ -361,7 +362,6 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 20, profile: st
         if profile and k == WARM_UP_TICKS:
             import cProfile
             profiler = cProfile.Profile()
-            profiler.enable()
         t = k / RATE
         ranges = []  # the tick's measurements are made before the clock runs: only the fusion
         for i in range(count):  # is timed
@@ -373,12 +373,16 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 20, profile: st
                    boxes_seen(model, [position(i, t, count) for i in range(count)],
                               scene["camera"]["box_centre_height"]))
                   for j, (frame_id, model) in enumerate(models.items())]
+        if profiler:
+            profiler.enable()  # the fusion's calls only, as the timing
         start = time.process_time()
         for i, m in enumerate(ranges):
             fusion.add_range(f"tag_{i + 1}", m, m.stamp, m.stamp)
         middle = time.process_time()
         for stamp, frame_id, boxes in frames:
             fusion.add_detections(stamp, boxes, stamp, frame_id, stamp)
+        if profiler:
+            profiler.disable()
         if k >= WARM_UP_TICKS:
             spent["ranges"] += middle - start
             spent["frames"] += time.process_time() - middle
@@ -386,7 +390,6 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 20, profile: st
             spent["n_frames"] += len(models)
     if profiler:
         import pstats
-        profiler.disable()
         print(f"profile of {ticks} ticks of {count} tags x {cameras} cameras ({profile}):",
               file=sys.stderr)
         pstats.Stats(profiler, stream=sys.stderr).sort_stats(profile).print_stats(20)
@@ -438,6 +441,10 @@ def where_one_node_stops(runs: list[dict]) -> list[str]:
             verdict += (f"; {s['shards']} shards {'keep' if keeps_up(s) else 'do not keep'} up "
                         f"({' + '.join(f'{c:.0%}' for c in s['cpu'])}, {not_applied(s)} not "
                         "applied)")
+        late = [f"{s['shards']} shard(s) {s['behind']:.1f} s" for s in [r, *sharded]
+                if s["behind"] > SENDER_LATE_S]
+        if late:  # the harness shares the cores: then it did not offer the load on time
+            verdict += f" (the sender fell behind its schedule with {', '.join(late)})"
         lines.append(f"- {load}: {verdict}.")
     return ["", *lines] if lines else []
 

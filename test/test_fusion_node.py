@@ -241,5 +241,8 @@ def test_sim_time_follows_clock_and_several_tags_publish_under_their_ids(graph):
     values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
     assert "fused_updates_per_s" in values and int(values["published_fused"]) > 0
     assert {s.hardware_id for s in diagnostics[-1].status} == {"tag_1", "tag_2"}
+    for status in diagnostics[-1].status:  # each tag's own clock offset, not every tag's
+        offsets = [kv.key for kv in status.values if kv.key.startswith("stamp_offset_s.")]
+        assert offsets == [f"stamp_offset_s.tags/{status.hardware_id}/ranges"]
     assert abs(poses["tag_1"][-1].pose.pose.position.y - 5.0) < 0.3
     assert abs(poses["tag_2"][-1].pose.pose.position.y - 12.0) < 0.3
