@@ -119,3 +119,16 @@ def test_the_node_reports_a_stopped_camera_as_a_warning():
     assert status.level == DiagnosticStatus.WARN and status.hardware_id == "camera_optical"
     assert status.message == "camera_pose_suspect: not used" and values["state"] == STOPPED
     assert float(values["statistic_chi2"]) > 9.2 and values["mean_offset_px"] == "40.0, 0.0"
+
+
+def test_a_restarted_filter_still_feeds_and_obeys_the_shared_checks():
+    """A tag's filters start again after a time jump or lost track; its camera's pose check is
+    the fusion's, shared by every tag, and stays so (a restart once left the tag without it, and
+    the first tag's loss switched the check off for the whole frame)."""
+    from wsn_fusion_ros.filter.live import LiveFusion
+    config = build_config(load_params_file(PARAMS))
+    fusion = LiveFusion(config, camera_models(config, {}), reorder_window=0.0, time_jump=1.0)
+    assert fusion.camera_checks
+    for tracker in fusion.fused.values():
+        tracker.reset()
+        assert tracker.camera_checks is fusion.camera_checks

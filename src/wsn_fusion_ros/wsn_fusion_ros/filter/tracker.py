@@ -141,7 +141,8 @@ class TagTracker:
         self.counts: Counter[str] = Counter()
         self.range_window = RangeWindow(config.window_size)
         self.recent_ranges: deque[RangeMeasurement] = deque(maxlen=config.start_ranges)
-        self.reset()
+        self.camera_checks: dict[str, CameraPoseCheck] = {}  # per camera, shared by the tags: a
+        self.reset()  # restart keeps them (LiveFusion resets the checks themselves)
 
     def reset(self) -> None:
         """Forget the state; the next ranges start the filter again."""
@@ -158,7 +159,6 @@ class TagTracker:
         # update and the range's variance (m^2); None after a (re)start
         self.last_innovation: tuple[float, float, float] | None = None
         self.camera_held_until = -math.inf
-        self.camera_checks: dict[str, CameraPoseCheck] = {}  # per camera, shared by the tags
         self.stops_seen: dict[str, float] = {}  # per camera, the check's stop this filter undid
         self.bindings: dict[str, TrackBinding] = {}
 
