@@ -111,6 +111,7 @@ class FusionNode(Node):
         self.create_timer(self.settings["output_period"], self._publish_markers)
         self.latest_fused: dict[str, object] = {}
         self.registration_shown: dict[str, tuple] = {}  # per tag: what its state shows, status
+        self.pairs_shown: tuple[dict, dict] = ({}, {})  # diagnostics' KeyValues: last, this publish
         self.published_at_last_diagnostics: Counter[str] = Counter()
         self.anchors_pub.publish(messages.anchor_markers(self.config.anchors,
                                                          self.config.world_frame))
@@ -307,6 +308,19 @@ class FusionNode(Node):
                 estimate, self.config.world_frame, tag_id, index, self.config.tag_height))
         self.anchors_pub.publish(markers)
 
+    def key_values(self, values: dict) -> list[KeyValue]:
+        """Diagnostic key-value pairs of a dict, as strings; a pair shown by the last publish or
+        this one is the same message object (building one is most of a publish's cost: 150
+        tags show about 5,000 pairs a second, most of them unchanged)."""
+        previous, current = self.pairs_shown
+        pairs = []
+        for key, value in values.items():
+            pair = (str(key), str(value))
+            shown = current.get(pair) or previous.get(pair) or KeyValue(key=pair[0], value=pair[1])
+            current[pair] = shown
+            pairs.append(shown)
+        return pairs
+
     def _publish_diagnostics(self) -> None:
         """One status per tag: its filter's counts, the node's, its own range source's and the
         cameras' stamp offsets. What every tag's status shares is built once."""
@@ -321,11 +335,11 @@ class FusionNode(Node):
         ranges = {range_source(tag_id) for tag_id in self.fusion.fused}
         cameras = {f"stamp_offset_s.{source}": f"{offset:.3f}"  # every source but the ranges
                    for source, offset in offsets.items() if source not in ranges}
-        shared = _key_values({**self.fusion.counts, **self.counts,
-                              "seconds_since_detection": "never" if self.last_detection is None
-                              else f"{now - self.last_detection:.2f}",
-                              "published_fused": self.published["fused"],
-                              "published_wsn": self.published["wsn"], **rates, **cameras})
+        shared = self.key_values({**self.fusion.counts, **self.counts,
+                                  "seconds_since_detection": "never" if self.last_detection is None
+                                  else f"{now - self.last_detection:.2f}",
+                                  "published_fused": self.published["fused"],
+                                  "published_wsn": self.published["wsn"], **rates, **cameras})
         for tag_id, tracker in self.fusion.fused.items():
             last = self.last_range.get(tag_id)
             stale = last is None or now - last >= self.settings["sensor_timeout"]
@@ -343,8 +357,9 @@ class FusionNode(Node):
             values.update(_range_error_values(self.fusion.wsn[tag_id].range_errors()))
             values.update({f"lever_arm_{key}": f"{value:.3f}"
                            for key, value in tracker.lever_arm().items()})
-            status.values = _key_values(values) + shared
+            status.values = self.key_values(values) + shared
             array_msg.status.append(status)
+        self.pairs_shown = (self.pairs_shown[1], {})  # what this publish did not show is dropped
         array_msg.status += [camera_check_status(self.get_name(), frame_id, check)
                              for frame_id, check in sorted(self.fusion.camera_checks.items())]
         self.diagnostics_pub.publish(array_msg)
