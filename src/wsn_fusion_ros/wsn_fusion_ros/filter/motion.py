@@ -107,15 +107,15 @@ def predict_each(states: np.ndarray, covariances: np.ndarray, dts: np.ndarray, q
 NO_ERROR_STATES = np.zeros(0)  # error_decay and error_noise of a filter with no error states
 
 
-_POSITION = np.array(POSITION_INDEX)
-_POSITION_BLOCK = np.ix_(POSITION_INDEX, POSITION_INDEX)  # built once: np.ix_ costs microseconds
+_POSITION = slice(POSITION_INDEX[0], POSITION_INDEX[1] + 1, POSITION_INDEX[1] - POSITION_INDEX[0])
 
 
 def position(x: np.ndarray) -> np.ndarray:
-    """The (s_x, s_y) part of a state vector."""
+    """The (s_x, s_y) part of a state vector (a view: the filters replace states, never change
+    them in place; slicing costs a tenth of indexing by a list)."""
     return x[_POSITION]
 
 
 def position_covariance(P: np.ndarray) -> np.ndarray:
-    """The 2x2 (s_x, s_y) block of a state covariance."""
-    return P[_POSITION_BLOCK]
+    """The 2x2 (s_x, s_y) block of a state covariance (a view, as `position`)."""
+    return P[_POSITION, _POSITION]
