@@ -46,8 +46,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     feed_pose_check(filters, views, frame_id)
     offered = np.ones((len(filters), len(boxes)), dtype=bool)
     for row, tracker in enumerate(filters):
-        if tracker.camera_stopped(frame_id, views.view(row)[1] if _stops(tracker, frame_id)
-                                  else None):
+        if tracker.camera_stopped(frame_id, views, row):
             offered[row] = False  # the camera's pose check stopped it: outside every gate
         elif bindings[row] is not None and (allowed := bindings[row].allowed(tracks)) is not None:
             offered[row] = allowed
@@ -81,10 +80,3 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
             updates.append((tag, tracker.apply_camera(views.view(row)[0], column,
                                                       cost[row, column])))
     return updates
-
-
-def _stops(tracker: TagTracker, frame_id: str) -> bool:
-    """Whether the camera's pose check may stop the tracker (TagTracker.camera_stopped needs
-    the twin's view only then)."""
-    check = tracker.camera_checks.get(frame_id)
-    return check is not None and not check.in_use

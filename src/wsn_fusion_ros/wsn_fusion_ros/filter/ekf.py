@@ -14,22 +14,9 @@ from .linalg import cholesky, matmul, matvec, solve_cholesky, solve_spd
 
 @njit(cache=True)
 def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """S = H P H^T + R (Eq. 3)."""
-    return matmul(matmul(H, P), H.T) + R
-
-
-@njit(cache=True)
-def mahalanobis_squared(innovations: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """Squared Mahalanobis distances y^T S^-1 y of innovations y (the rows, k x m, sharing one
-    innovation covariance S), chi-square distributed."""
-    return np.sum(innovations * solve_spd(S, np.ascontiguousarray(innovations.T)).T, axis=1)
-
-
-@njit(cache=True)
-def _sparse_innovation_covariance(P, H, R):  # pragma: no cover  (compiled by numba)
-    """`innovation_covariance` over the columns where H is not zero (a box sees a tag's
-    position and lever arm, not its range errors): the same sums in the same order, less the
-    terms that are exactly zero."""
+    """S = H P H^T + R (Eq. 3), summed over the columns where H is not zero only (a box sees a
+    tag's position and lever arm, not its range errors): the dense product's sums in its order,
+    less the terms that are exactly zero."""
     m, n = H.shape
     columns = np.empty(n, dtype=np.int64)
     used = 0
@@ -55,6 +42,13 @@ def _sparse_innovation_covariance(P, H, R):  # pragma: no cover  (compiled by nu
 
 
 @njit(cache=True)
+def mahalanobis_squared(innovations: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distances y^T S^-1 y of innovations y (the rows, k x m, sharing one
+    innovation covariance S), chi-square distributed."""
+    return np.sum(innovations * solve_spd(S, np.ascontiguousarray(innovations.T)).T, axis=1)
+
+
+@njit(cache=True)
 def mahalanobis_squared_each(innovations: np.ndarray, H: np.ndarray, P: np.ndarray,
                              R: np.ndarray, wanted: np.ndarray) -> np.ndarray:
     """Squared Mahalanobis distances (filters x rows) of several filters' innovations (filters x
@@ -65,7 +59,7 @@ def mahalanobis_squared_each(innovations: np.ndarray, H: np.ndarray, P: np.ndarr
     distances = np.full((count, rows), np.inf)
     y = np.empty(m)
     for k in range(count):
-        L = cholesky(_sparse_innovation_covariance(P[k], H[k], R[k]))
+        L = cholesky(innovation_covariance(P[k], H[k], R[k]))
         for row in range(rows):
             if not wanted[k, row]:
                 continue

@@ -283,7 +283,8 @@ class TrackBinding:
         if self._contested:
             self._contested = {t for t in self._contested if t in tracks.live}
         own = self._last_chosen if self.track is None else self.track
-        if own is not None and (ended_here := tracks.started_where(own)) and not tracks.successors(own):
+        ended_here = tracks.started_where(own) if own is not None else []
+        if ended_here and not tracks.successors(own):
             self._contested.update(ended_here)
         if self.track is not None and self.track in tracks.live:
             return tracks.id_array == self.track
@@ -301,9 +302,6 @@ class TrackBinding:
         from the radio twin. Returns True when the tag may be updated with that box now (bound
         to it). A frame without the bound track's box (its person missed) neither counts nor
         binds."""
-        idle = self.track is None and self._streak_track is None and not self._streak
-        if chosen is None and idle:
-            return False  # nothing chosen, nothing bound, no streak: nothing to record
         if self.track is not None and self.track not in tracks.live:
             if chosen is not None and chosen in tracks.successors(self.track):
                 self.track = chosen  # the people are all in view: the radio tells which is whose

@@ -50,32 +50,25 @@ def _predict_into(x, P, dt, q, error_decay, error_noise, x_new, P_new):  # pragm
     """`predict` written into x_new and P_new: the row operations of F P, then the column
     operations of (F P) F^T, in place (each reads only rows and columns it leaves as they were)."""
     n = x.shape[0]
-    x_new[:] = x
-    P_new[:, :] = P
+    phi = np.ones(n)  # F's diagonal on the error states (1 on the motion state and random walks)
     for k in range(n - STATE_DIM):
-        rate = error_decay[k]
-        if rate > 0.0:
-            x_new[STATE_DIM + k] *= np.exp(-dt * rate)
+        if error_decay[k] > 0.0:
+            phi[STATE_DIM + k] = np.exp(-dt * error_decay[k])
+    x_new[:] = x * phi
     x_new[0] += dt * x[1]
     x_new[2] += dt * x[3]
+    P_new[:, :] = P
     for j in range(n):
         P_new[0, j] += dt * P[1, j]
         P_new[2, j] += dt * P[3, j]
-    for k in range(n - STATE_DIM):
-        rate = error_decay[k]
-        if rate > 0.0:
-            phi = np.exp(-dt * rate)
-            for j in range(n):
-                P_new[STATE_DIM + k, j] *= phi
+    for i in range(STATE_DIM, n):
+        for j in range(n):
+            P_new[i, j] *= phi[i]
     for i in range(n):
         P_new[i, 0] += dt * P_new[i, 1]
         P_new[i, 2] += dt * P_new[i, 3]
-    for k in range(n - STATE_DIM):
-        rate = error_decay[k]
-        if rate > 0.0:
-            phi = np.exp(-dt * rate)
-            for i in range(n):
-                P_new[i, STATE_DIM + k] *= phi
+        for j in range(STATE_DIM, n):
+            P_new[i, j] *= phi[j]
     position, cross, velocity = q * dt**3 / 3.0, q * dt**2 / 2.0, q * dt  # Q of Eq. 10
     for i in (0, 2):
         P_new[i, i] += position
@@ -84,10 +77,8 @@ def _predict_into(x, P, dt, q, error_decay, error_noise, x_new, P_new):  # pragm
         P_new[i + 1, i + 1] += velocity
     for k in range(n - STATE_DIM):
         rate = error_decay[k]
-        if rate > 0.0:
-            P_new[STATE_DIM + k, STATE_DIM + k] += error_noise[k] * (1.0 - np.exp(-2.0 * dt * rate))
-        else:
-            P_new[STATE_DIM + k, STATE_DIM + k] += error_noise[k] * dt
+        P_new[STATE_DIM + k, STATE_DIM + k] += (error_noise[k] * (1.0 - np.exp(-2.0 * dt * rate))
+                                                if rate > 0.0 else error_noise[k] * dt)
 
 
 @njit(cache=True)

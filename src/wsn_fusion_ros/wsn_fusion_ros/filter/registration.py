@@ -406,8 +406,7 @@ class Registrar:
         dt = 0.0
         if self._last is not None:
             dt = max(stamp - self._last[0], 0.0)
-            if inside is None or inside != self._last[3]:  # the boundary may have been crossed
-                self._door_test(stamp, point, probability, inside)
+            self._door_test(stamp, point, probability, inside)
         self._last = (stamp, point, probability, inside)
         if point is not None:
             self._path.append((stamp, point))

@@ -175,7 +175,7 @@ class TagTracker:
             return Estimate(self.stamp, self.x, self.P, False)
         x, P = motion.predict(self.x, self.P, stamp - self.stamp,
                               self.config.process_noise_q, self.errors.decay, self.errors.noise)
-        return Estimate(max(stamp, self.stamp), x, P, False)
+        return Estimate(stamp, x, P, False)
 
     def add_range(self, m: RangeMeasurement) -> Estimate | None:
         """Feed one range; returns the new estimate, or None when it was rejected or buffered."""
@@ -214,10 +214,10 @@ class TagTracker:
         binding = self.binding(frame_id, tracks)
         frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
         views = observe_frame_of([self], frame, frame_id, stamp)
-        view, twin = views.view(0)
         feed_pose_check([self], views, frame_id)
-        if self.camera_stopped(frame_id, twin):
+        if self.camera_stopped(frame_id, views, 0):
             return None
+        view, _ = views.view(0)
         offered = np.ones((1, len(boxes)), dtype=bool)
         if binding is not None and (allowed := binding.allowed(tracks)) is not None:
             offered[0] = allowed
@@ -287,13 +287,15 @@ class TagTracker:
         """Chi-square gate for a camera measurement's degrees of freedom (same tail probability)."""
         return ekf.gate_for_dof(self.config.gate_camera_chi2, dof)
 
-    def camera_stopped(self, frame_id: str, twin: CameraView | None) -> bool:
+    def camera_stopped(self, frame_id: str, views: FrameViews, row: int) -> bool:
         """Whether the camera's pose check (module camera_check, fed by feed_pose_check) has
-        stopped the camera; the first time a stop finds the filter, it takes its twin's state:
-        what the camera did to it is undone, not slowly forgotten."""
+        stopped the camera for this filter, row `row` of the frame's `views` (observe_frame_of);
+        the first time a stop finds the filter, it takes its twin's state: what the camera did
+        to it is undone, not slowly forgotten."""
         check = self.camera_checks.get(frame_id)
-        if check is None or check.in_use or twin is None:
+        if check is None or check.in_use or views.twin_rows[row] < 0:
             return False
+        _, twin = views.view(row)
         self.counts["rejected_detections.camera_pose_suspect"] += 1
         if self.stops_seen.get(frame_id) != check.stopped_at:
             self.stops_seen[frame_id] = check.stopped_at
