@@ -9,11 +9,13 @@ from wsn_fusion_ros.filter.live import LiveFusion
 from wsn_fusion_ros.filter.motion import position, position_covariance
 from wsn_fusion_ros.filter.registration import INSIDE, inside_probability
 from wsn_fusion_ros.filter.standing import StandingFit
-from wsn_fusion_ros.filter.tracker import RangeMeasurement
+from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
 from wsn_fusion_ros.params import ParamError, build_config
 from wsn_fusion_ros.sim.tram import DOORS, INTERIOR, TRAM_ANCHORS, ZONES
+from wsn_fusion_ros.sim.uwb import UwbErrors, draw_ranges
 
 SIGMA = 0.45  # the tram scene's ranges: 30 Hz over the eight anchors in turn, 5 % multipath
+SETTLED_S = 6.5  # s: the fit starts min_s (3 s) after the moving filter and holds min_s later
 
 
 def _flat(**registration):
@@ -39,7 +41,7 @@ def _ranges(path, duration, seed, rate=30.0):
 
 
 def _run(path, duration, seed, **registration):
-    """Feed the ranges through the live loop; (transitions, per range from 5 s on: whether the
+    """Feed the ranges through the live loop; (transitions, per range from SETTLED_S on: whether the
     fit holds, P(inside) of the moving filter and of the fit, the fit)."""
     config = build_config(_flat(**registration), require_camera=False)
     fusion = LiveFusion(config, None, reorder_window=0.0, time_jump=math.inf)
@@ -48,7 +50,7 @@ def _run(path, duration, seed, **registration):
     standing, moving_p, fit_p = [], [], []
     for m in _ranges(path, duration, seed):
         fusion.add_range("tag_1", m, m.stamp)
-        if m.stamp < 5.0:
+        if m.stamp < SETTLED_S:
             continue
         tracker = fusion.wsn["tag_1"]
         moving_p.append(inside_probability(position(tracker.x), position_covariance(tracker.P),
@@ -71,7 +73,7 @@ def test_a_passenger_standing_in_the_corner_is_registered_inside_within_seconds(
     averages the ranges and is near 1."""
     spot = (0.6, 1.04)
     transitions, standing, moving_p, fit_p, fit = _run(lambda t: spot, 20.0, seed)
-    assert all(standing)  # from 5 s on the test holds
+    assert all(standing)  # from SETTLED_S on the test holds
     assert np.median(fit_p) > 0.9 > np.median(moving_p)
     assert fit.estimate(20.0)[0] == pytest.approx(spot, abs=0.3)
     assert _first_inside(transitions) < 12.0
@@ -81,26 +83,76 @@ def test_a_passenger_standing_in_the_corner_is_registered_inside_within_seconds(
 
 
 def test_the_fit_covariance_is_the_batch_least_squares_information():
-    """Noise-free ranges, no random walk, no correlated error: after many ranges the fit's
+    """Noise-free ranges, no random walk, no range error states: after many ranges the fit's
     covariance is (P0^-1 + sum h h^T / r)^-1 at the true position, and its mean the truth less
     what the prior still pulls."""
-    anchors = {k: v for k, v in TRAM_ANCHORS.items()}
-    fit = StandingFit(anchors, 1.0, walk=1e-12, alarm=1e9, min_s=0.0)
+    off = {"range_errors.bias": "none", "range_errors.correlated_sigma": 0.0,
+           "range_errors.noise_window": 0}
+    moving = TagTracker(build_config({**_flat(), **off}, require_camera=False), None)
+    fit = StandingFit(walk=1e-12, alarm=1e9, min_s=0.0)
     truth = np.array([0.8, 6.0])
     p0 = np.diag([0.5, 0.3])
-    fit.start(0.0, truth + [0.3, -0.2], p0)
+    moving.x, moving.stamp = np.array([1.1, 0.4, 5.8, -0.2]), 0.0  # just started: the fit
+    moving.P = np.diag([0.5, 0.2, 0.3, 0.2])  # starts from it, velocity zeroed
+    fit.add_range(RangeMeasurement(0.0, "anchor_1", 1.0, 0.2), moving)
     information = np.linalg.inv(p0)
-    names = sorted(anchors)
+    names = sorted(TRAM_ANCHORS)
     for k in range(1, 400):
-        a = np.asarray(anchors[names[k % 8]])
+        a = np.asarray(TRAM_ANCHORS[names[k % 8]])
         r = math.dist((*truth, 1.0), a)
-        fit.add_range(k / 30, names[k % 8], r, 0.2, (0.0, 0.25), truth, p0)
+        m = RangeMeasurement(k / 30, names[k % 8], r, 0.2)
+        moving.add_range(m)
+        fit.add_range(m, moving)
         h = (truth - a[:2]) / r
         information += np.outer(h, h) / 0.2
     mean, cov = fit.estimate(400 / 30)
     assert cov == pytest.approx(np.linalg.inv(information), rel=0.02, abs=0.02 * cov[0, 0])
     pulled = truth + np.linalg.inv(information) @ np.linalg.inv(p0) @ [0.3, -0.2]  # by the prior
     assert mean == pytest.approx(pulled, abs=1e-3)
+
+
+class _Standing:
+    """A person standing at `spot` (x, y), the tag in the hand 0.15 m beside the body."""
+
+    def __init__(self, spot, heading):
+        self.spot, self.heading = np.asarray(spot, dtype=float), heading
+
+    def tag(self, t):
+        return self.spot
+
+    def body(self, t):
+        return self.spot - 0.15 * np.array([math.sin(self.heading), -math.cos(self.heading)])
+
+    def present(self, t):
+        return True
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_fit_holds_for_a_passenger_standing_among_real_uwb_range_errors(seed):
+    """Ranges as real UWB has them (module sim.uwb: biases, errors correlated over seconds, the
+    body in the way): the fit carries the moving filter's range error states, so the test weighs
+    the motion models only and a standing passenger stays standing (a fit that counted the
+    correlated errors as white noise held 0-3 % of the time here), closer to the truth than the
+    moving filter."""
+    rng = np.random.default_rng(seed)
+    config = build_config(_flat(), require_camera=False)
+    spot = np.array([2.3, 22.4])
+    ranges, _ = draw_ranges(UwbErrors(epoch_rate=30.0 / 8), config.anchors, _Standing(spot, 1.0),
+                            config.tag_height, 30.0, 0.0, rng)
+    fusion = LiveFusion(config, None, reorder_window=0.0, time_jump=math.inf)
+    fit = fusion.standing["tag_1"]
+    held, fit_errors, moving_errors = [], [], []
+    for m in ranges:
+        fusion.add_range("tag_1", m, m.stamp)
+        if m.stamp < SETTLED_S:
+            continue
+        estimate = fit.estimate(m.stamp)
+        held.append(estimate is not None)
+        if estimate is not None:
+            fit_errors.append(np.linalg.norm(estimate[0] - spot))
+            moving_errors.append(np.linalg.norm(position(fusion.wsn["tag_1"].x) - spot))
+    assert np.mean(held) > 0.85
+    assert np.sqrt(np.mean(np.square(fit_errors))) < np.sqrt(np.mean(np.square(moving_errors)))
 
 
 def test_a_walking_tag_is_not_treated_as_standing():

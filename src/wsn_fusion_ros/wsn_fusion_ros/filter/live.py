@@ -93,9 +93,7 @@ class LiveFusion:
         if reg is None or reg.standing_alarm <= 0.0 or cfg.mode != "sequential":
             return None
         errors = cfg.range_errors
-        return StandingFit(cfg.anchors, cfg.tag_height, reg.standing_walk, reg.standing_alarm,
-                           reg.standing_min_s, errors.correlated_sigma if errors else 0.0,
-                           errors.correlated_time if errors else 1.0,
+        return StandingFit(reg.standing_walk, reg.standing_alarm, reg.standing_min_s,
                            errors.excess_huber_k if errors else 0.0, cfg.gate_range_chi2)
 
     def range_errors(self) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
@@ -220,21 +218,10 @@ class LiveFusion:
                 mean, cov = position(e.x), position_covariance(e.P)
                 fit = self.standing.get(output.tag_id)
                 if fit is not None and output.filter == "wsn":  # the twin applied a range
-                    self._fit_range(fit, output.tag_id, payload[1], mean, cov)
+                    fit.add_range(payload[1], self.wsn[output.tag_id])
                 self.registration.observe(output.tag_id, output.filter, e.stamp, mean, cov,
                                           fit.estimate(e.stamp) if fit is not None else None)
         return outputs
-
-    def _fit_range(self, fit: StandingFit, tag_id: str, m: RangeMeasurement, mean: np.ndarray,
-                   cov: np.ndarray) -> None:
-        """Feed a range the WSN-only filter applied to the tag's zero-velocity fit, with that
-        filter's range model (bias, variance) and innovation."""
-        twin = self.wsn[tag_id]
-        bias, bias_sigma = twin.bias(m.anchor_id)
-        applied = twin.last_innovation  # None: the filter has just (re)started
-        moving = None if applied is None else (applied[0], applied[1] + applied[2])
-        variance = (0.0 if applied is None else applied[2]) + bias_sigma**2
-        fit.add_range(m.stamp, m.anchor_id, m.distance - bias, variance, moving, mean, cov)
 
     def _apply_measurement(self, stamp: float, kind: int, payload: object) -> list[Output]:
         outputs = []

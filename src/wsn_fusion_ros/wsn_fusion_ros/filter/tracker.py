@@ -720,6 +720,15 @@ def _range_step(x, P, dt, q, error_decay, error_noise, anchors, anchor_index, er
     only ever lengthens a range) gets the Huber weight k / e: its variance is scaled by e / k,
     so it pulls like one at k sigma would (0: off). The gate judges the unweighted innovation."""
     x, P = motion.predict(x, P, dt, q, error_decay, error_noise)
+    return range_update(x, P, anchors, anchor_index, error_columns, error_kinds, gain_share,
+                        distance, variance, tag_height, gate, huber_k)
+
+
+@njit(cache=True)
+def range_update(x, P, anchors, anchor_index, error_columns, error_kinds, gain_share, distance,
+                 variance, tag_height, gate, huber_k):  # pragma: no cover
+    """The update half of `_range_step` at an already predicted state (x, P): (x, P, accepted,
+    innovation, h P h^T); a gated range leaves x and P as they came."""
     anchor = anchors[anchor_index]
     h = range_jacobian(x, anchor, tag_height)
     residual = distance - predicted_range(x, anchor, tag_height)
@@ -775,6 +784,8 @@ def compile_kernels() -> None:
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
     _range_step(x, P, 0.1, 0.1, none, none, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS,
                 np.ones(motion.STATE_DIM), 1.0, 1.0, 1.0, 0.0, 0.0)
+    range_update(x, P, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, np.ones(motion.STATE_DIM),
+                 1.0, 1.0, 1.0, 0.0, 0.0)  # the standing fit's (module standing)
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
                    1.0, *NO_CAMERA_ROWS)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
