@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import motion
+from .range_errors import CorrelationLearner
 from .tracker import range_update
 
 if TYPE_CHECKING:
@@ -70,14 +71,19 @@ class StandingFit:
         self.g = 0.0
         self.moving_since = -math.inf  # when the moving filter last (re)started
 
-    def start(self, stamp: float, x: np.ndarray, P: np.ndarray) -> None:
-        """(Re)start the fit at the moving filter's state x and covariance P, velocity zeroed."""
+    def start(self, stamp: float, x: np.ndarray, P: np.ndarray, noise: np.ndarray,
+              whiteness: tuple[float, float]) -> None:
+        """(Re)start the fit at the moving filter's state x and covariance P, velocity zeroed,
+        with its error-state `noise` (motion.predict) and whiteness test settings (memory s,
+        gain; range_errors.CorrelationLearner), which the fit then runs on its own innovations."""
         self.stamp, self.started, self.g = stamp, stamp, 0.0
         self.x = x.copy()
         self.x[VELOCITY] = 0.0
         self.P = P.copy()
         self.P[VELOCITY, :] = 0.0
         self.P[:, VELOCITY] = 0.0
+        self.noise = noise.copy()
+        self.correlation = CorrelationLearner(*whiteness)
 
     def add_range(self, m: RangeMeasurement, moving: TagTracker) -> None:
         """One range the moving filter (the tag's WSN-only TagTracker) has just applied."""
@@ -88,12 +94,12 @@ class StandingFit:
             return
         if self.x is None:  # waiting for the moving filter to settle (module docstring)
             if m.stamp - self.moving_since >= self.min_s:
-                self.start(m.stamp, moving.x, moving.P)
+                self._start_from(m.stamp, moving)
             return
         dt = max(m.stamp - self.stamp, 0.0)
         self.stamp = m.stamp
         errors = moving.errors
-        x, P = motion.predict(self.x, self.P, dt, 0.0, errors.decay, errors.noise)
+        x, P = motion.predict(self.x, self.P, dt, 0.0, errors.decay, self.noise)
         P[0, 0] += self.walk * dt
         P[2, 2] += self.walk * dt
         variance = applied[2]
@@ -107,7 +113,19 @@ class StandingFit:
                 - 0.5 * math.log(s_moving))
         self.g = max(0.0, self.g + step)
         if self.g > self.alarm:  # moving: start again where the moving filter is
-            self.start(m.stamp, moving.x, moving.P)
+            self._start_from(m.stamp, moving)
+            return
+        if errors.shared is not None and self.correlation.memory:
+            self.correlation.learn(m.anchor_id, m.stamp, innovation, s_fit)
+            own = errors.own[m.anchor_id]
+            self.noise[own] = moving.correlated_noise[own] * self.correlation.scale(m.anchor_id)
+            self.noise[errors.shared] = (moving.correlated_noise[errors.shared]
+                                         * self.correlation.shared_scale())
+
+    def _start_from(self, stamp: float, moving: TagTracker) -> None:
+        """Start at the moving filter's state, its error-state noise and whiteness settings."""
+        self.start(stamp, moving.x, moving.P, moving.errors.noise,
+                   (moving.correlation.memory, moving.correlation.gain))
 
     def standing(self, stamp: float) -> bool:
         """Whether the fit has run `min_s` without an alarm by `stamp`."""
