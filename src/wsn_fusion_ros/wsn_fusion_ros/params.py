@@ -269,7 +269,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("registration.gap_s", float, 1.0, "s: an update this long after the tag's previous "
               "one starts its path afresh (no door crossing is seen across the gap)", _positive,
               unit="s"),
-    ParamSpec("registration.standing_alarm", float, 2.0, "nats: the test of a tag standing "
+    ParamSpec("registration.standing_alarm", float, 3.0, "nats: the test of a tag standing "
               "still (log-likelihood ratio of its ranges, moving filter against zero-velocity "
               "fit, CUSUM) says moving above this; while it stands, P(inside) is the fit's "
               "(sequential mode; 0: off)", _non_negative, unit="nats"),

@@ -69,7 +69,7 @@ class RegistrationConfig:
     door_lines: tuple[np.ndarray, ...] = ()
     approach_m: float = 1.0
     standing_walk: float = 0.005
-    standing_alarm: float = 2.0
+    standing_alarm: float = 3.0
     standing_min_s: float = 3.0
 
     @property
