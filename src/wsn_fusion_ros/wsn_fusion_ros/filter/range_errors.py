@@ -109,6 +109,14 @@ class CorrelationLearner:
         exponent = self.gain * (rho - 0.5 * self.gain * spread)
         return min(max(math.exp(min(exponent, 700.0)), 1.0), self.limit)
 
+    def resize(self, noise: np.ndarray, base: np.ndarray, anchor: str, own: int,
+               shared: int) -> None:
+        """Set the noise of the anchor's own correlated error (index `own` of an
+        ErrorStates.noise array) and of the shared one (`shared`) to `base` (the same at scale
+        1) times their scales."""
+        noise[own] = base[own] * self.scale(anchor)
+        noise[shared] = base[shared] * self.shared_scale()
+
     def learn(self, anchor: str, stamp: float, innovation: float, variance: float) -> None:
         """Take in one applied range's innovation (m) and its variance (m^2, h P h^T + r)."""
         z = innovation / math.sqrt(variance)

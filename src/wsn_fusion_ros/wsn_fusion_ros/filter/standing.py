@@ -6,7 +6,8 @@ at what about a second of ranges gives and its mean wanders with it (across the 
 the anchors alternate walls 4 m apart: sigma_x 0.6-0.7 m, excursions of 2 m). A `StandingFit` per
 tag keeps a second estimate under the hypothesis that the tag stands still: a copy of the tag's
 WSN-only filter, the same state (position and range error states: bias, correlated errors) and
-the same range model (the filter's learned white noise and error-state noise, its gate), whose
+the same range model (the filter's learned white noise, its error-state noise resized by the
+whiteness test of module range_errors run on the fit's own innovations, its gate), whose
 velocity is held at zero and whose position is a random walk of `walk` m^2/s (a person shifting
 from foot to foot). It takes every range that filter applied (module tracker's range_update, no
 Huber weight: a fit that is off towards the anchors sees every range longer than predicted and
@@ -117,10 +118,8 @@ class StandingFit:
             return
         if errors.shared is not None and self.correlation.memory:
             self.correlation.learn(m.anchor_id, m.stamp, innovation, s_fit)
-            own = errors.own[m.anchor_id]
-            self.noise[own] = moving.correlated_noise[own] * self.correlation.scale(m.anchor_id)
-            self.noise[errors.shared] = (moving.correlated_noise[errors.shared]
-                                         * self.correlation.shared_scale())
+            self.correlation.resize(self.noise, moving.correlated_noise, m.anchor_id,
+                                    errors.own[m.anchor_id], errors.shared)
 
     def _start_from(self, stamp: float, moving: TagTracker) -> None:
         """Start at the moving filter's state, its error-state noise and whiteness settings."""

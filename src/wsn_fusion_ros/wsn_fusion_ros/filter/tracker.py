@@ -453,10 +453,8 @@ class TagTracker:
         if errors.shared is None or not self.correlation.memory:
             return
         self.correlation.learn(anchor, stamp, innovation, variance)
-        own = errors.own[anchor]
-        errors.noise[own] = self.correlated_noise[own] * self.correlation.scale(anchor)
-        errors.noise[errors.shared] = (self.correlated_noise[errors.shared]
-                                       * self.correlation.shared_scale())
+        self.correlation.resize(errors.noise, self.correlated_noise, anchor, errors.own[anchor],
+                                errors.shared)
 
     def _after_rejection(self) -> Estimate | None:
         """Too many gated ranges in a row mean the track is lost: start again from the ranges."""
