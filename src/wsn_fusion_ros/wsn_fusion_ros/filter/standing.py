@@ -15,7 +15,7 @@ would hardly come back; the gate takes the multipath outliers that matter). Its 
 shrinks with the number of ranges averaged as far as the correlated errors allow: a fit that
 counted them at their long-run variance as white noise instead, as this one once did, averaged
 seconds-long errors as if independent and was beaten by the moving filter, which models them,
-on almost every range (under real-UWB errors it held 10 % of a standing passenger's time).
+on almost every range (under real-UWB errors it held 0-10 % of a standing passenger's time).
 
 Whether the tag does stand still is a sequential test (Page's CUSUM) of the log-likelihood ratio
 of each range under the moving filter (its innovation and innovation variance h P h^T + r,
