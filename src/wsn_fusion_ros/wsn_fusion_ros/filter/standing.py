@@ -45,7 +45,8 @@ from .tracker import range_update
 if TYPE_CHECKING:
     from .tracker import RangeMeasurement, TagTracker
 
-VELOCITY = [1, 3]  # the motion state's velocity columns, held at zero by the fit
+POSITION = list(motion.POSITION_INDEX)  # the motion state's position columns (its diagonal)
+VELOCITY = [1, 3]  # its velocity columns, held at zero by the fit
 
 
 def _huber_nll(e: float, k: float) -> float:
@@ -72,19 +73,18 @@ class StandingFit:
         self.g = 0.0
         self.moving_since = -math.inf  # when the moving filter last (re)started
 
-    def start(self, stamp: float, x: np.ndarray, P: np.ndarray, noise: np.ndarray,
-              whiteness: tuple[float, float]) -> None:
-        """(Re)start the fit at the moving filter's state x and covariance P, velocity zeroed,
-        with its error-state `noise` (motion.predict) and whiteness test settings (memory s,
-        gain; range_errors.CorrelationLearner), which the fit then runs on its own innovations."""
+    def start(self, stamp: float, moving: TagTracker) -> None:
+        """(Re)start the fit at the moving filter's state and covariance, velocity zeroed, with
+        its error-state noise (motion.predict) and whiteness test settings (range_errors.
+        CorrelationLearner), which the fit then runs on its own innovations."""
         self.stamp, self.started, self.g = stamp, stamp, 0.0
-        self.x = x.copy()
+        self.x = moving.x.copy()
         self.x[VELOCITY] = 0.0
-        self.P = P.copy()
+        self.P = moving.P.copy()
         self.P[VELOCITY, :] = 0.0
         self.P[:, VELOCITY] = 0.0
-        self.noise = noise.copy()
-        self.correlation = CorrelationLearner(*whiteness)
+        self.noise = moving.errors.noise.copy()
+        self.correlation = CorrelationLearner(moving.correlation.memory, moving.correlation.gain)
 
     def add_range(self, m: RangeMeasurement, moving: TagTracker) -> None:
         """One range the moving filter (the tag's WSN-only TagTracker) has just applied."""
@@ -95,14 +95,13 @@ class StandingFit:
             return
         if self.x is None:  # waiting for the moving filter to settle (module docstring)
             if m.stamp - self.moving_since >= self.min_s:
-                self._start_from(m.stamp, moving)
+                self.start(m.stamp, moving)
             return
         dt = max(m.stamp - self.stamp, 0.0)
         self.stamp = m.stamp
         errors = moving.errors
         x, P = motion.predict(self.x, self.P, dt, 0.0, errors.decay, self.noise)
-        P[0, 0] += self.walk * dt
-        P[2, 2] += self.walk * dt
+        P[POSITION, POSITION] += self.walk * dt
         variance = applied[2]
         self.x, self.P, _, innovation, hph = range_update(
             x, P, moving.anchor_rows, moving.anchor_index[m.anchor_id],
@@ -114,17 +113,12 @@ class StandingFit:
                 - 0.5 * math.log(s_moving))
         self.g = max(0.0, self.g + step)
         if self.g > self.alarm:  # moving: start again where the moving filter is
-            self._start_from(m.stamp, moving)
+            self.start(m.stamp, moving)
             return
         if errors.shared is not None and self.correlation.memory:
             self.correlation.learn(m.anchor_id, m.stamp, innovation, s_fit)
             self.correlation.resize(self.noise, moving.correlated_noise, m.anchor_id,
                                     errors.own[m.anchor_id], errors.shared)
-
-    def _start_from(self, stamp: float, moving: TagTracker) -> None:
-        """Start at the moving filter's state, its error-state noise and whiteness settings."""
-        self.start(stamp, moving.x, moving.P, moving.errors.noise,
-                   (moving.correlation.memory, moving.correlation.gain))
 
     def standing(self, stamp: float) -> bool:
         """Whether the fit has run `min_s` without an alarm by `stamp`."""
