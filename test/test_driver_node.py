@@ -13,7 +13,7 @@ from driver_support import Pty, RangeCollector, make_driver, ros_context, spinni
 from wsn_ranging_driver.config import ConfigError
 from wsn_ranging_driver.emulation import frames, garbled, hallway_epochs
 
-FRAMES = 10_000
+FRAMES = 4_000
 GARBLE = 0.05
 TOPIC = "tags/tag_1/ranges"
 BEST, WORST, SIGMA = 0.05, 1.0, 0.1

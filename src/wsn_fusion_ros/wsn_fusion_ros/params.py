@@ -277,6 +277,10 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "of a tag standing still (shifting from foot to foot)", _positive, unit="m²/s"),
     ParamSpec("registration.standing_min_s", float, 3.0, "s the zero-velocity fit must run "
               "without an alarm before its estimate is used", _non_negative, unit="s"),
+    ParamSpec("registration.standing_link_sigma", float, 0.1, "m: an error of each link that "
+              "lasts as long as the tag stands (a body or an obstacle in the way), which the "
+              "zero-velocity fit cannot average away: a floor on its covariance (0: none)",
+              _non_negative, unit="m"),
 )
 NODE_SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "
@@ -554,7 +558,8 @@ def _registration(flat: Mapping[str, Any], values: Mapping[str, Any]
                               values["registration.approach_m"],
                               values["registration.standing_walk"],
                               values["registration.standing_alarm"],
-                              values["registration.standing_min_s"])
+                              values["registration.standing_min_s"],
+                              values["registration.standing_link_sigma"])
 
 
 def _door_lines(zones: dict[str, np.ndarray], interior: tuple[str, ...], doors: Sequence[Any]

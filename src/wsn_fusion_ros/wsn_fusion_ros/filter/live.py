@@ -94,7 +94,8 @@ class LiveFusion:
             return None
         errors = cfg.range_errors
         return StandingFit(reg.standing_walk, reg.standing_alarm, reg.standing_min_s,
-                           errors.excess_huber_k if errors else 0.0, cfg.gate_range_chi2)
+                           errors.excess_huber_k if errors else 0.0, cfg.gate_range_chi2,
+                           reg.standing_link_sigma)
 
     def range_errors(self) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
         """What each tag's filters learned about its ranges (TagTracker.range_errors):

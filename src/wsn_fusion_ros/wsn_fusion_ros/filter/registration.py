@@ -23,7 +23,8 @@ go by. A fused estimate while the tag's WSN-only twin has had no update for `gap
 predict-only, or camera boxes alone) is no evidence: the state is unknown then. While the tag
 stands still (module `standing`: a zero-velocity fit of its ranges that the moving filter's
 innovations have not refuted for `standing_min_s`), P(inside) is that fit's, whose covariance
-shrinks with the ranges averaged; the door test still follows the filter's mean. States:
+shrinks with the ranges averaged down to a floor for the links' lasting errors
+(`standing_link_sigma`); the door test still follows the filter's mean. States:
 `unknown` until the track has started (and while it is predict-only), `inside`, `outside`. Each
 change is a `Transition`: `boarded` (into inside), `alighted` (inside to outside) or `outside`
 (the first determination of a tag that was never inside: a state, not an event), stamped with
@@ -71,6 +72,7 @@ class RegistrationConfig:
     standing_walk: float = 0.005
     standing_alarm: float = 3.0
     standing_min_s: float = 3.0
+    standing_link_sigma: float = 0.1
 
     @property
     def interior_polygons(self) -> list[np.ndarray]:

@@ -30,6 +30,16 @@ for it to settle: begun at a coarse first fix, a fit without velocity converged 
 beside its error (an EKF far from its linearisation point) and registered a person on the
 platform aboard. The fit's estimate is offered (`estimate`) once it has run `min_s` without an
 alarm, long enough for a walker to raise one.
+
+Some errors last as long as the stand: the body's shadow on the links behind it, an obstacle
+beside the tag. They are neither white nor the correlated error of about a second that the
+filter models, so averaging removes none of them, and their pattern over the links moves the
+fit (under real-UWB errors a passenger seated 0.45 m inside the far wall, one link 0.5 m longer
+than the rest, was fitted 0.7 m outward with sigma 0.16 m: registered outside). The fit's
+covariance therefore keeps a floor: the position covariance of a least-squares fix of the links
+heard in the last `min_s`, each with an error of `link_sigma` (m) of its own, beside the bias all
+links share, sigma^2 (G^T G)^-1 over the position block for G's rows [u_a, 1], u_a the
+horizontal range gradient of anchor a. It moves no estimate, only how sure the fit is.
 """
 from __future__ import annotations
 
@@ -47,6 +57,7 @@ if TYPE_CHECKING:
 
 POSITION = list(motion.POSITION_INDEX)  # the motion state's position columns (its diagonal)
 VELOCITY = [1, 3]  # its velocity columns, held at zero by the fit
+FLOOR_REFRESH_S = 0.5  # s between recomputations of the covariance floor (the fit moves slowly)
 
 
 def _huber_nll(e: float, k: float) -> float:
@@ -59,9 +70,9 @@ class StandingFit:
     """Zero-velocity fit of one tag and the CUSUM test of it against the moving filter."""
 
     def __init__(self, walk: float, alarm: float, min_s: float, huber_k: float = 0.0,
-                 gate: float = 0.0) -> None:
+                 gate: float = 0.0, link_sigma: float = 0.0) -> None:
         self.walk, self.alarm, self.min_s = walk, alarm, min_s
-        self.huber_k, self.gate = huber_k, gate
+        self.huber_k, self.gate, self.link_sigma = huber_k, gate, link_sigma
         self.reset()
 
     def reset(self) -> None:
@@ -72,6 +83,9 @@ class StandingFit:
         self.P: np.ndarray | None = None
         self.g = 0.0
         self.moving_since = -math.inf  # when the moving filter last (re)started
+        self.heard: dict[int, float] = {}  # anchor row -> stamp of its last range in the fit
+        self.floor = np.zeros((2, 2))  # the links' lasting errors' share (module docstring)
+        self.floor_stamp = -math.inf
 
     def start(self, stamp: float, moving: TagTracker) -> None:
         """(Re)start the fit at the moving filter's state and covariance, velocity zeroed, with
@@ -85,6 +99,7 @@ class StandingFit:
         self.P[:, VELOCITY] = 0.0
         self.noise = moving.errors.noise.copy()
         self.correlation = CorrelationLearner(moving.correlation.memory, moving.correlation.gain)
+        self.heard, self.floor_stamp = {}, -math.inf
 
     def add_range(self, m: RangeMeasurement, moving: TagTracker) -> None:
         """One range the moving filter (the tag's WSN-only TagTracker) has just applied."""
@@ -115,10 +130,27 @@ class StandingFit:
         if self.g > self.alarm:  # moving: start again where the moving filter is
             self.start(m.stamp, moving)
             return
+        self.heard[moving.anchor_index[m.anchor_id]] = m.stamp
+        if self.link_sigma and m.stamp - self.floor_stamp >= FLOOR_REFRESH_S:
+            self._refresh_floor(m.stamp, moving)
         if errors.shared is not None and self.correlation.memory:
             self.correlation.learn(m.anchor_id, m.stamp, innovation, s_fit)
             self.correlation.resize(self.noise, moving.correlated_noise, m.anchor_id,
                                     errors.own[m.anchor_id], errors.shared)
+
+    def _refresh_floor(self, stamp: float, moving: TagTracker) -> None:
+        """The covariance floor of the links heard in the last `min_s` (module docstring)."""
+        self.floor_stamp = stamp
+        rows = [row for row, heard in self.heard.items() if stamp - heard <= self.min_s]
+        anchors = moving.anchor_rows[rows]
+        offsets = np.append(motion.position(self.x), moving.config.tag_height) - anchors
+        distances = np.maximum(np.linalg.norm(offsets, axis=1), 1e-9)
+        G = np.column_stack([offsets[:, :2] / distances[:, None], np.ones(len(rows))])
+        information = G.T @ G
+        if np.linalg.cond(information) > 1e12:  # too few links for a fix: no floor to give
+            self.floor = np.zeros((2, 2))
+            return
+        self.floor = self.link_sigma**2 * np.linalg.inv(information)[:2, :2]
 
     def standing(self, stamp: float) -> bool:
         """Whether the fit has run `min_s` without an alarm by `stamp`."""
@@ -131,4 +163,4 @@ class StandingFit:
             return None
         grow = self.walk * max(stamp - self.stamp, 0.0)
         return (motion.position(self.x).copy(),
-                motion.position_covariance(self.P) + np.eye(2) * grow)
+                motion.position_covariance(self.P) + np.eye(2) * grow + self.floor)
