@@ -70,13 +70,15 @@ def _first_inside(transitions, filter_name="wsn"):
 def test_a_passenger_standing_in_the_corner_is_registered_inside_within_seconds(seed):
     """0.6 m inside the car's wall beside anchor_1, where the car's width is weakly observed:
     the moving filter's P(inside) hovers about 0.7 (its sigma_x stays 0.5-0.7 m), the fit's
-    averages the ranges and is near 1."""
+    averages the ranges and is surer (0.84-0.99: its floor for lasting link errors, which these
+    white ranges do not have, keeps it below 1; without the floor 0.91-1.0 and inside by 10 s,
+    with it by 6.7-12.7 s)."""
     spot = (0.6, 1.04)
     transitions, standing, moving_p, fit_p, fit = _run(lambda t: spot, 20.0, seed)
     assert all(standing)  # from SETTLED_S on the test holds
-    assert np.median(fit_p) > 0.9 > np.median(moving_p)
+    assert np.median(fit_p) > 0.8 and np.median(fit_p) > np.median(moving_p) + 0.1
     assert fit.estimate(20.0)[0] == pytest.approx(spot, abs=0.3)
-    assert _first_inside(transitions) < 12.0
+    assert _first_inside(transitions) < 13.0
     assert [t.state for t in transitions] == [INSIDE, INSIDE]  # wsn, fused: no toggle
     _, _, _, _, off = _run(lambda t: spot, 6.0, seed, standing_alarm=0.0)
     assert off is None  # 0: off
@@ -155,6 +157,37 @@ def test_the_fit_holds_for_a_passenger_standing_among_real_uwb_range_errors(seed
     assert np.sqrt(np.mean(np.square(fit_errors))) < np.sqrt(np.mean(np.square(moving_errors)))
 
 
+
+def _fit_x_nees(link_sigma, passengers=8):
+    """Mean over the stand of the fit's normalised squared error across the car (1 dof), for
+    passengers standing 0.2-0.6 m inside either wall among real-UWB errors, the body in the way."""
+    config = build_config(_flat(standing_link_sigma=link_sigma), require_camera=False)
+    means = []
+    for seed in range(passengers):
+        rng = np.random.default_rng(seed)
+        x = rng.uniform(0.2, 0.6) if seed % 2 else rng.uniform(2.05, 2.45)
+        spot = np.array([x, rng.uniform(2.0, 28.0)])
+        ranges, _ = draw_ranges(UwbErrors(epoch_rate=30.0 / 8), config.anchors,
+                                _Standing(spot, rng.uniform(-3.0, 3.0)), config.tag_height, 20.0,
+                                0.0, rng)
+        fusion = LiveFusion(config, None, reorder_window=0.0, time_jump=math.inf)
+        fit, nees = fusion.standing["tag_1"], []
+        for m in ranges:
+            fusion.add_range("tag_1", m, m.stamp)
+            if (estimate := fit.estimate(m.stamp)) is not None:
+                nees.append((estimate[0][0] - spot[0])**2 / estimate[1][0, 0])
+        means.append(np.mean(nees))
+    return float(np.mean(means))
+
+
+def test_the_fit_keeps_a_floor_for_link_errors_that_last_the_whole_stand():
+    """The body's shadow and obstacles lengthen some links for as long as the passenger stands:
+    averaging cannot remove them and they move the fit across the car. Without the floor the
+    fit believed itself 3x too much (x-NEES 3.4 here; one passenger 17.7, fitted beyond the wall
+    and registered outside in the tram scene); with it the covariance is honest."""
+    honest, without = _fit_x_nees(0.1), _fit_x_nees(0.0)
+    assert honest < 1.5 and honest < 0.5 * without
+
 def test_a_walking_tag_is_not_treated_as_standing():
     """Walking along the car (y 2 -> 26 m at 1.1 m/s, 0.8 m inside the wall): the test raises
     its alarm again and again and the fit never runs min_s without one."""
@@ -184,6 +217,7 @@ def test_a_passenger_who_stood_then_alights_is_registered_outside_in_time():
     ("standing_alarm", -1.0, "registration.standing_alarm: must be >= 0"),
     ("standing_walk", 0.0, "registration.standing_walk: must be > 0"),
     ("standing_min_s", -0.5, "registration.standing_min_s: must be >= 0"),
+    ("standing_link_sigma", -0.1, "registration.standing_link_sigma: must be >= 0"),
 ])
 def test_bad_standing_parameters_are_one_line_errors(name, value, message):
     with pytest.raises(ParamError) as error:
