@@ -72,7 +72,7 @@ def test_a_passenger_standing_in_the_corner_is_registered_inside_within_seconds(
     the moving filter's P(inside) hovers about 0.7 (its sigma_x stays 0.5-0.7 m), the fit's
     averages the ranges and is surer (0.84-0.99: its floor for lasting link errors, which these
     white ranges do not have, keeps it below 1; without the floor 0.91-1.0 and inside by 10 s,
-    with it by 6.7-12.7 s)."""
+    with it by 6.1-12.7 s)."""
     spot = (0.6, 1.04)
     transitions, standing, moving_p, fit_p, fit = _run(lambda t: spot, 20.0, seed)
     assert all(standing)  # from SETTLED_S on the test holds

@@ -142,12 +142,12 @@ class StandingFit:
         """The covariance floor of the links heard in the last `min_s` (module docstring)."""
         self.floor_stamp = stamp
         rows = [row for row, heard in self.heard.items() if stamp - heard <= self.min_s]
-        anchors = moving.anchor_rows[rows]
-        offsets = np.append(motion.position(self.x), moving.config.tag_height) - anchors
+        offsets = (np.append(motion.position(self.x), moving.config.tag_height)
+                   - moving.anchor_rows[rows])
         distances = np.maximum(np.linalg.norm(offsets, axis=1), 1e-9)
         G = np.column_stack([offsets[:, :2] / distances[:, None], np.ones(len(rows))])
         information = G.T @ G
-        if np.linalg.cond(information) > 1e12:  # too few links for a fix: no floor to give
+        if len(rows) < 3 or np.linalg.cond(information) > 1e12:  # no fix: no floor to give
             self.floor = np.zeros((2, 2))
             return
         self.floor = self.link_sigma**2 * np.linalg.inv(information)[:2, :2]
