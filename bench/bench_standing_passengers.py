@@ -21,25 +21,9 @@ from wsn_fusion_ros.filter.live import LiveFusion
 from wsn_fusion_ros.filter.registration import INSIDE
 from wsn_fusion_ros.params import build_config
 from wsn_fusion_ros.sim.tram import DOORS, INTERIOR, TRAM_ANCHORS, ZONES
-from wsn_fusion_ros.sim.uwb import UwbErrors, draw_ranges
+from wsn_fusion_ros.sim.uwb import Standing, UwbErrors, draw_ranges
 
 TAG = "tag_1"
-
-
-class Standing:
-    """A person standing at `spot` (x, y), the tag in the hand 0.15 m beside the body."""
-
-    def __init__(self, spot: np.ndarray, heading: float) -> None:
-        self.spot, self.heading = spot, heading
-
-    def tag(self, t: float) -> np.ndarray:
-        return self.spot
-
-    def body(self, t: float) -> np.ndarray:
-        return self.spot - 0.15 * np.array([math.sin(self.heading), -math.cos(self.heading)])
-
-    def present(self, t: float) -> bool:
-        return True
 
 
 def config(link_sigma: float | None = None):

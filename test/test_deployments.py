@@ -12,7 +12,8 @@ from wsn_fusion_ros.filter.error_states import BIAS, OWN, SHARED
 from wsn_fusion_ros.filter.range_errors import CorrelationLearner, error_weights
 from wsn_fusion_ros.sim import simulate as simulate_cli
 from wsn_fusion_ros.sim.deployments import CORRIDOR_ANCHORS, platform_walls
-from wsn_fusion_ros.sim.uwb import RANGE_LIMIT, UwbErrors, body_blocks, draw_ranges, wall_excess
+from wsn_fusion_ros.sim.uwb import (RANGE_LIMIT, Standing, UwbErrors, body_blocks, draw_ranges,
+                                    wall_excess)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
@@ -95,18 +96,9 @@ def test_white_innovations_of_a_few_ranges_a_second_do_not_grow_the_correlated_e
 
 
 def test_uwb_ranges_have_a_bias_per_link_gaps_and_the_radios_limits():
-    class Standing:
-        def tag(self, t):
-            return np.array([20.0, 1.0])
-
-        def body(self, t):
-            return np.array([20.0, 1.15])
-
-        def present(self, t):
-            return True
-
     rng = np.random.default_rng(2)
-    ranges, biases = draw_ranges(UwbErrors(), CORRIDOR_ANCHORS, Standing(), 1.0, 120.0, 0.0, rng)
+    ranges, biases = draw_ranges(UwbErrors(), CORRIDOR_ANCHORS, Standing((20.0, 1.0), 0.0), 1.0,
+                                 120.0, 0.0, rng)
     assert all(0.07 <= b <= 0.33 for b in biases.values())
     assert all(m.max_range == RANGE_LIMIT and m.min_range == 0.0 for m in ranges)
     stamps = np.array(sorted(m.stamp for m in ranges))

@@ -12,7 +12,7 @@ from wsn_fusion_ros.filter.standing import StandingFit
 from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
 from wsn_fusion_ros.params import ParamError, build_config
 from wsn_fusion_ros.sim.tram import DOORS, INTERIOR, TRAM_ANCHORS, ZONES
-from wsn_fusion_ros.sim.uwb import UwbErrors, draw_ranges
+from wsn_fusion_ros.sim.uwb import Standing, UwbErrors, draw_ranges
 
 SIGMA = 0.45  # the tram scene's ranges: 30 Hz over the eight anchors in turn, 5 % multipath
 SETTLED_S = 6.5  # s: the fit starts min_s (3 s) after the moving filter and holds min_s later
@@ -113,22 +113,6 @@ def test_the_fit_covariance_is_the_batch_least_squares_information():
     assert mean == pytest.approx(pulled, abs=1e-3)
 
 
-class _Standing:
-    """A person standing at `spot` (x, y), the tag in the hand 0.15 m beside the body."""
-
-    def __init__(self, spot, heading):
-        self.spot, self.heading = np.asarray(spot, dtype=float), heading
-
-    def tag(self, t):
-        return self.spot
-
-    def body(self, t):
-        return self.spot - 0.15 * np.array([math.sin(self.heading), -math.cos(self.heading)])
-
-    def present(self, t):
-        return True
-
-
 @pytest.mark.parametrize("seed", [1, 2])
 def test_the_fit_holds_for_a_passenger_standing_among_real_uwb_range_errors(seed):
     """Ranges as real UWB has them (module sim.uwb: biases, errors correlated over seconds, the
@@ -139,7 +123,7 @@ def test_the_fit_holds_for_a_passenger_standing_among_real_uwb_range_errors(seed
     rng = np.random.default_rng(seed)
     config = build_config(_flat(), require_camera=False)
     spot = np.array([2.3, 22.4])
-    ranges, _ = draw_ranges(UwbErrors(epoch_rate=30.0 / 8), config.anchors, _Standing(spot, 1.0),
+    ranges, _ = draw_ranges(UwbErrors(epoch_rate=30.0 / 8), config.anchors, Standing(spot, 1.0),
                             config.tag_height, 30.0, 0.0, rng)
     fusion = LiveFusion(config, None, reorder_window=0.0, time_jump=math.inf)
     fit = fusion.standing["tag_1"]
@@ -168,7 +152,7 @@ def _fit_x_nees(link_sigma, passengers=8):
         x = rng.uniform(0.2, 0.6) if seed % 2 else rng.uniform(2.05, 2.45)
         spot = np.array([x, rng.uniform(2.0, 28.0)])
         ranges, _ = draw_ranges(UwbErrors(epoch_rate=30.0 / 8), config.anchors,
-                                _Standing(spot, rng.uniform(-3.0, 3.0)), config.tag_height, 20.0,
+                                Standing(spot, rng.uniform(-3.0, 3.0)), config.tag_height, 20.0,
                                 0.0, rng)
         fusion = LiveFusion(config, None, reorder_window=0.0, time_jump=math.inf)
         fit, nees = fusion.standing["tag_1"], []

@@ -21,8 +21,9 @@ start at `gap_rate` per second and last up to `gap_max` s.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Protocol, Sequence
 
 import numpy as np
 
@@ -63,6 +64,23 @@ class Carrier(Protocol):
     def tag(self, t: float) -> np.ndarray: ...
     def body(self, t: float) -> np.ndarray: ...
     def present(self, t: float) -> bool: ...
+
+
+class Standing:
+    """A Carrier standing still at `spot` (x, y; m) facing `heading` (rad, 0: +y), the tag in the
+    right hand 0.15 m beside the body."""
+
+    def __init__(self, spot: Sequence[float], heading: float) -> None:
+        self.spot, self.heading = np.asarray(spot, dtype=float), heading
+
+    def tag(self, t: float) -> np.ndarray:
+        return self.spot
+
+    def body(self, t: float) -> np.ndarray:
+        return self.spot - 0.15 * np.array([math.sin(self.heading), -math.cos(self.heading)])
+
+    def present(self, t: float) -> bool:
+        return True
 
 
 @dataclass
