@@ -101,7 +101,11 @@ def test_serial_port_vanishes_and_comes_back(tmp_path):
     assert warned  # WARN while the port is away
     assert any(t > replugged and level == 0 for t, level, _ in levels)  # and OK once it is back
     assert len(poses_between(received, unplugged + 1.5, replugged)) >= 5  # predict-only output
-    assert len(poses_between(received, replugged + 2.0, np.inf)) > 100  # tracking again
+    after = poses_between(received, replugged + 2.0, np.inf)
+    assert len(after) > 100, (  # tracking again; else say what the node refused (once flaky)
+        f"{len(after)} poses after the replug; fusion_node: "
+        f"{received['diagnostics'].get('fusion_node: tag_1')}; "
+        f"driver: {[v for k, v in received['diagnostics'].items() if 'ranging_driver' in k]}")
 
 
 def test_fusion_node_restarted_while_data_flows(tmp_path):
