@@ -141,7 +141,6 @@ def test_the_fit_holds_for_a_passenger_standing_among_real_uwb_range_errors(seed
     assert np.sqrt(np.mean(np.square(fit_errors))) < np.sqrt(np.mean(np.square(moving_errors)))
 
 
-
 def _fit_x_nees(link_sigma, passengers=8):
     """Mean over the stand of the fit's normalised squared error across the car (1 dof), for
     passengers standing 0.2-0.6 m inside either wall among real-UWB errors, the body in the way."""
