@@ -166,8 +166,8 @@ def _fit_x_nees(link_sigma, passengers=8):
 def test_the_fit_keeps_a_floor_for_link_errors_that_last_the_whole_stand():
     """The body's shadow and obstacles lengthen some links for as long as the passenger stands:
     averaging cannot remove them and they move the fit across the car. Without the floor the
-    fit believed itself 3x too much (x-NEES 3.4 here; one passenger 17.7, fitted beyond the wall
-    and registered outside in the tram scene); with it the covariance is honest."""
+    fit believed itself 3x too much (x-NEES 3.4 here, one passenger 17.7); with it the
+    covariance is honest (1.2)."""
     honest, without = _fit_x_nees(0.1), _fit_x_nees(0.0)
     assert honest < 1.5 and honest < 0.5 * without
 
