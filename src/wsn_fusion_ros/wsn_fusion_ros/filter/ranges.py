@@ -37,6 +37,14 @@ def range_jacobian(x: np.ndarray, anchor: Sequence[float], tag_height: float) ->
     return H
 
 
+def horizontal_gradients(position: Sequence[float], anchor_xyz: np.ndarray,
+                         tag_height: float) -> np.ndarray:
+    """d(range)/d(x, y) of the ranges from the tag at `position` (x, y) to each anchor row of
+    `anchor_xyz` (n, 3): the rows of Eq. 13's position columns, (n, 2)."""
+    offset = np.array([position[0], position[1], tag_height]) - anchor_xyz
+    return offset[:, :2] / np.maximum(np.linalg.norm(offset, axis=1), 1e-9)[:, None]
+
+
 def multilaterate(
     anchors: Sequence[np.ndarray], distances: Sequence[float], tag_height: float,
     outlier_threshold: float = np.inf,
@@ -103,8 +111,7 @@ def _fit(anchor_xyz: np.ndarray, measured: np.ndarray, tag_height: float,
         return np.linalg.norm(anchor_xyz - np.array([p[0], p[1], tag_height]), axis=1) - measured
 
     def jacobian(p: np.ndarray) -> np.ndarray:
-        offset = np.array([p[0], p[1], tag_height]) - anchor_xyz
-        return offset[:, :2] / np.maximum(np.linalg.norm(offset, axis=1), 1e-9)[:, None]
+        return horizontal_gradients(p, anchor_xyz, tag_height)
 
     solution = min((least_squares(residuals, start, jac=jacobian, loss="soft_l1",
                                   f_scale=SOFT_L1_SCALE) for start in starts),

@@ -50,6 +50,7 @@ import numpy as np
 
 from . import motion
 from .range_errors import CorrelationLearner
+from .ranges import horizontal_gradients
 from .tracker import range_update
 
 if TYPE_CHECKING:
@@ -142,10 +143,9 @@ class StandingFit:
         """The covariance floor of the links heard in the last `min_s` (module docstring)."""
         self.floor_stamp = stamp
         rows = [row for row, heard in self.heard.items() if stamp - heard <= self.min_s]
-        offsets = (np.append(motion.position(self.x), moving.config.tag_height)
-                   - moving.anchor_rows[rows])
-        distances = np.maximum(np.linalg.norm(offsets, axis=1), 1e-9)
-        G = np.column_stack([offsets[:, :2] / distances[:, None], np.ones(len(rows))])
+        gradients = horizontal_gradients(motion.position(self.x), moving.anchor_rows[rows],
+                                         moving.config.tag_height)
+        G = np.column_stack([gradients, np.ones(len(rows))])
         information = G.T @ G
         if len(rows) < 3 or np.linalg.cond(information) > 1e12:  # no fix: no floor to give
             self.floor = np.zeros((2, 2))
