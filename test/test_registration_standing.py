@@ -118,8 +118,8 @@ def test_the_fit_holds_for_a_passenger_standing_among_real_uwb_range_errors(seed
     """Ranges as real UWB has them (module sim.uwb: biases, errors correlated over seconds, the
     body in the way): the fit carries the moving filter's range error states, so the test weighs
     the motion models only and a standing passenger stays standing (a fit that counted the
-    correlated errors as white noise held 0-3 % of the time here; now 74-100 %), closer to the truth than the
-    moving filter."""
+    correlated errors as white noise held 0-3 % of the time here; now 74-100 %), closer to the
+    truth than the moving filter."""
     rng = np.random.default_rng(seed)
     config = build_config(_flat(), require_camera=False)
     spot = np.array([2.3, 22.4])
@@ -170,6 +170,7 @@ def test_the_fit_keeps_a_floor_for_link_errors_that_last_the_whole_stand():
     covariance is honest (1.2)."""
     honest, without = _fit_x_nees(0.1), _fit_x_nees(0.0)
     assert honest < 1.5 and honest < 0.5 * without
+
 
 def test_a_walking_tag_is_not_treated_as_standing():
     """Walking along the car (y 2 -> 26 m at 1.1 m/s, 0.8 m inside the wall): the test raises
