@@ -42,7 +42,7 @@ def test_aligned_camera_maps_x_to_u_and_depth_to_lambda():
     pixel, lam = camera.project([2.25, 9.0, 1.4])
     assert lam == pytest.approx(10.0)
     assert pixel == pytest.approx([320.0 + 500.0 * 1.0 / 10.0, 240.0])
-    assert np.allclose(camera.image_plane_direction(), [1.0, 0.0])
+    assert np.allclose(camera.image_plane_direction, [1.0, 0.0])
 
 
 @pytest.mark.parametrize("make", [aligned, tilted])
@@ -183,7 +183,7 @@ def test_a_frame_seen_by_several_tags_at_once_is_each_box_seen_by_each_tag(measu
             elif measurement == "paper":
                 expected = [camera.back_project(pixel, lam)[0] - x[0]]
             else:
-                direction = camera.image_plane_direction()
+                direction = camera.image_plane_direction
                 expected = [direction @ (camera.back_project(pixel, lam)[:2] - x[[0, 2]])]
             assert np.allclose(observed.innovations[i], expected, atol=1e-9)
             single = observe_box(box, x, camera, config, 1.0, "cam")

@@ -22,17 +22,14 @@ SURE = np.diag([0.1, 0.01, 0.1, 0.01, 0.01, 0.01])[None]
 def test_the_walking_frame_points_ahead_and_left_and_is_left_out_standing_or_unsure():
     lever = LeverArm.of(4, WALKING_NORTH, SURE)
     np.testing.assert_allclose(lever.frames[0], [[0.0, -1.0], [1.0, 0.0]], atol=1e-12)
-    np.testing.assert_allclose(lever.bodies(WALKING_NORTH), [[2.0 - 0.15, 5.0 + 0.1]])
     standing = WALKING_NORTH * [1, 0, 1, 0.2, 1, 1]  # 0.24 m/s
     unsure = SURE.copy()
     unsure[0, 1, 1] = 1.0  # sideways velocity sigma 1 m/s at 1.2 m/s: direction unknown
     for states, covariances in ((standing, SURE), (WALKING_NORTH, unsure)):
-        lever = LeverArm.of(4, states, covariances)
-        assert not lever.walking.any()
-        np.testing.assert_allclose(lever.bodies(states), states[:, [0, 2]])
+        assert not LeverArm.of(4, states, covariances).frames.any()
 
 
-def test_the_pixel_jacobian_of_the_offset_matches_finite_differences():
+def test_the_box_is_compared_with_the_body_the_offset_places_and_its_jacobian_matches():
     position = [2.0, -3.0, 3.0]
     camera = CameraModel.from_pose([500.0, 0, 320.0, 0, 500.0, 240.0, 0, 0, 1], [0] * 5,
                                    position, look_at_orientation(position, [2.0, 5.0, 0.0]))
@@ -40,6 +37,8 @@ def test_the_pixel_jacobian_of_the_offset_matches_finite_differences():
     frame = prepare_boxes([Box(330.0, 250.0, 20.0, 50.0, 0.9)], camera, config)
     lever = LeverArm.of(4, WALKING_NORTH, SURE)
     seen = observe_frame(frame, WALKING_NORTH, SURE, camera, config, 1.0, "", lever).seen(0)
+    body, _ = camera.project([2.0 - 0.15, 5.0 + 0.1, config.box_centre_height])  # tag + W l
+    np.testing.assert_allclose(seen.innovations[0], frame.pixels[0] - body, atol=1e-9)
     for column in (4, 5):
         step = np.zeros_like(WALKING_NORTH)
         step[0, column] = 1e-5

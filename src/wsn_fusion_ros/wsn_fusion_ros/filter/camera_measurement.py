@@ -16,14 +16,14 @@ from __future__ import annotations
 from typing import NamedTuple, Sequence
 
 import numpy as np
+from numba import njit  # error_model numpy: x / 0 is inf or nan, as numpy has it, not an error
 
 from people_detector.detections import Box
 
 from . import ekf, lever_arm
-from .camera import CameraModel
+from .camera import CameraModel, back_project_into, jacobian_into, project_point
 from ..params import CameraConfig
 
-POSITION_COLUMNS = [0, 2]
 
 
 class CameraObservation(NamedTuple):
@@ -121,59 +121,118 @@ class FrameObservations(NamedTuple):
         return [self.seen(k) for k in range(len(self.H))]
 
 
+MEASUREMENTS = ("paper", "image_plane", "pixel")  # camera.measurement, as _observe takes it
+PAPER, IMAGE_PLANE, PIXEL = range(len(MEASUREMENTS))
+NO_LEVER_FRAMES = np.zeros((0, 2, 2))
+
+
 def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray,
                   camera: CameraModel, config: CameraConfig, tag_height: float,
                   camera_frame: str = "", lever: lever_arm.LeverArm | None = None
                   ) -> FrameObservations:
     """Each box of a frame as an observation given each of several predicted states (rows of
-    `states`, one per tag, with their `covariances`), computed for all the tags at once;
-    `lever`: where the states keep the tag's offset from the body, if they do (module
-    lever_arm; pixel measurement only)."""
+    `states`, one per tag, with their `covariances`), computed for all the tags at once in one
+    compiled call (_observe); `lever`: where the states keep the tag's offset from the body, if
+    they do (module lever_arm; pixel measurement only)."""
+    column, frames = (-1, NO_LEVER_FRAMES) if lever is None else (lever.column, lever.frames)
+    pin = camera.pinhole
+    observed = _observe(
+        np.ascontiguousarray(frame.pixels), frame.heights, frame.scores, np.ascontiguousarray(states, dtype=float),
+        np.ascontiguousarray(covariances, dtype=float), *pin, camera.focal_length,
+        camera.image_plane_direction, MEASUREMENTS.index(config.measurement), tag_height,
+        config.person_height, config.height_ratio_max, config.min_score,
+        config.box_centre_height, config.sigma_pixels, config.sigma_obj,
+        config.sigma_tag_offset, config.lever_arm_sway, column, frames)
+    return FrameObservations(*observed, frame, camera_frame)
+
+
+@njit(cache=True, error_model="numpy")
+def _observe(pixels, heights, scores, states, covariances, AR, At, normal_inverse, R_cam, t_cam,
+             fx, fy, focal, direction, kind, tag_height, person_height, ratio_max, min_score,
+             centre_height, sigma_pixels, sigma_obj, sigma_offset, lever_sway, lever_column,
+             lever_frames):  # pragma: no cover  (compiled by numba)
+    """The kernel of observe_frame: (innovations, H, R, problems, distances) of FrameObservations.
+
+    Per state: the tag's depth lambda (Eq. 14) gives the expected box height, against which a
+    box's own is judged (`height_ratio_max`, 0: any), after its score and whether the tag is in
+    front of the camera. `paper` back-projects each box centre at lambda (Eq. 18-19) and
+    observes its world x (H = [1 0 0 0], sigma_obj^2, Eq. 22); `image_plane` the back-projected
+    point along the image's horizontal axis, variance (sigma_px lambda / f)^2 plus the tag's
+    offset; `pixel` the box centre against the projected body centre (the tag plus W l, module
+    lever_arm, when `lever_column` >= 0) with the projection's Jacobian J, R = sigma_px^2 I +
+    J J^T spread^2 (the offset's spread: `lever_sway` while walking with a lever arm)."""
     count, size = states.shape
-    dof = 2 if config.measurement == "pixel" else 1
-    tags = np.column_stack([states[:, 0], states[:, 2], np.full(count, tag_height)])
-    _, lam = camera.project(tags)
-    behind = lam <= 0.0
-    depth = np.where(behind, 1.0, lam)
-    expected = camera.focal_length * config.person_height / depth
-    problems = np.where(_plausible_heights(frame.heights[None, :], expected[:, None],
-                                           config.height_ratio_max), USABLE, IMPLAUSIBLE_SIZE)
-    problems[behind, :] = BEHIND_CAMERA
-    problems[:, frame.scores < config.min_score] = LOW_SCORE
-    H = np.zeros((count, dof, size))
-    if config.measurement == "pixel":
-        body_xy = states[:, POSITION_COLUMNS] if lever is None else lever.bodies(states)
-        body = np.column_stack([body_xy, np.full(count, config.box_centre_height)])
-        predicted, _ = camera.project(body)
-        J = camera.projection_jacobian(body)[:, :, :2]
-        H[:, :, POSITION_COLUMNS] = J
-        spread = np.full(count, config.sigma_tag_offset)
-        if lever is not None:
-            H[:, :, lever.column:lever.column + 2] = J @ lever.frames
-            spread[lever.walking] = config.lever_arm_sway
-        offset = J @ J.transpose(0, 2, 1) * (spread**2)[:, None, None]
-        R = np.eye(2) * config.sigma_pixels**2 + offset
-        innovations = np.empty((count, len(frame.pixels), 2))
-        for axis in range(2):  # per axis: broadcasting over a last axis of 2 is slow in numpy
-            np.subtract(frame.pixels[None, :, axis], predicted[:, axis, None],
-                        out=innovations[:, :, axis])
-    else:
-        points = camera.back_project(frame.pixels[None, :, :], depth[:, None, None])
-        if config.measurement == "paper":
-            H[:, 0, 0] = 1.0
-            R = np.full((count, 1, 1), config.sigma_obj**2)
-            innovations = points[:, :, :1] - states[:, None, :1]
+    n = pixels.shape[0]
+    dof = 2 if kind == PIXEL else 1
+    innovations = np.empty((count, n, dof))
+    H, R = np.zeros((count, dof, size)), np.zeros((count, dof, dof))
+    problems = np.empty((count, n), dtype=np.int64)
+    point, J = np.empty(3), np.empty((2, 3))
+    for k in range(count):
+        point[0], point[1], point[2] = states[k, 0], states[k, 2], tag_height
+        lam = project_point(AR, At, point)[2]
+        behind = lam <= 0.0
+        depth = 1.0 if behind else lam
+        expected = focal * person_height / depth
+        for j in range(n):
+            ratio = heights[j] / expected
+            if scores[j] < min_score:
+                problems[k, j] = LOW_SCORE
+            elif behind:
+                problems[k, j] = BEHIND_CAMERA
+            elif ratio_max <= 0.0 or (1.0 / ratio_max <= ratio and ratio <= ratio_max):
+                problems[k, j] = USABLE
+            else:
+                problems[k, j] = IMPLAUSIBLE_SIZE
+        if kind == PIXEL:
+            _observe_pixels(pixels, states, k, AR, At, R_cam, t_cam, fx, fy, centre_height,
+                            sigma_pixels, sigma_offset, lever_sway, lever_column, lever_frames,
+                            point, J, innovations[k], H[k], R[k])
+            continue
+        for j in range(n):
+            back_project_into(normal_inverse, At, pixels[j, 0], pixels[j, 1], depth, point)
+            if kind == PAPER:
+                innovations[k, j, 0] = point[0] - states[k, 0]
+            else:
+                innovations[k, j, 0] = ((point[0] - states[k, 0]) * direction[0]
+                                        + (point[1] - states[k, 2]) * direction[1])
+        if kind == PAPER:
+            H[k, 0, 0] = 1.0
+            R[k, 0, 0] = sigma_obj**2
         else:
-            direction = camera.image_plane_direction()
-            H[:, 0, POSITION_COLUMNS] = direction
-            sigma_metric = config.sigma_pixels * depth / camera.focal_length
-            R = (sigma_metric**2 + config.sigma_tag_offset**2).reshape(count, 1, 1)
-            innovations = ((points[:, :, :2] - states[:, None, POSITION_COLUMNS]) @ direction
-                           )[:, :, None]
-    distances = ekf.mahalanobis_squared_each(*(np.ascontiguousarray(a, dtype=float)
-                                               for a in (innovations, H, covariances, R)),
-                                             problems == USABLE)
-    return FrameObservations(innovations, H, R, problems, distances, frame, camera_frame)
+            H[k, 0, 0], H[k, 0, 2] = direction[0], direction[1]
+            R[k, 0, 0] = (sigma_pixels * depth / focal)**2 + sigma_offset**2
+    distances = ekf.mahalanobis_squared_each(innovations, H, covariances, R, problems == USABLE)
+    return innovations, H, R, problems, distances
+
+
+@njit(cache=True, error_model="numpy")
+def _observe_pixels(pixels, states, k, AR, At, R_cam, t_cam, fx, fy, centre_height,
+                    sigma_pixels, sigma_offset, lever_sway, lever_column, lever_frames, point, J,
+                    innovations, H, R):  # pragma: no cover  (compiled by numba)
+    """State k's pixel observations of every box (_observe), into innovations, H and R."""
+    bx, by, spread = states[k, 0], states[k, 2], sigma_offset
+    if lever_column >= 0:
+        W = lever_frames[k]
+        ahead, left = states[k, lever_column], states[k, lever_column + 1]
+        bx += W[0, 0] * ahead + W[0, 1] * left
+        by += W[1, 0] * ahead + W[1, 1] * left
+        if np.any(W != 0.0):
+            spread = lever_sway
+    point[0], point[1], point[2] = bx, by, centre_height
+    u, v, _ = project_point(AR, At, point)
+    jacobian_into(R_cam, t_cam, fx, fy, point, J)
+    for a in range(2):
+        H[a, 0], H[a, 2] = J[a, 0], J[a, 1]
+        if lever_column >= 0:
+            for c in range(2):
+                H[a, lever_column + c] = J[a, 0] * W[0, c] + J[a, 1] * W[1, c]
+        for b in range(2):
+            R[a, b] = (J[a, 0] * J[b, 0] + J[a, 1] * J[b, 1]) * spread**2
+        R[a, a] += sigma_pixels**2
+    for j in range(pixels.shape[0]):
+        innovations[j, 0] = pixels[j, 0] - u
+        innovations[j, 1] = pixels[j, 1] - v
 
 
 def observe_box(
@@ -189,7 +248,13 @@ def observe_box(
     return problem or observed.observation(0)
 
 
-def _plausible_heights(heights: np.ndarray, expected: np.ndarray, ratio_max: float) -> np.ndarray:
-    """Box heights within a factor `ratio_max` of the expected person heights (pixels)."""
-    ratio = heights / expected
-    return (ratio_max <= 0.0) | ((1.0 / ratio_max <= ratio) & (ratio <= ratio_max))
+def compile_kernels(x: np.ndarray, P: np.ndarray) -> None:
+    """Have numba compile (or load) the camera kernels with the types the filters use, for a
+    state x and covariance P (tracker.compile_kernels)."""
+    camera = CameraModel.from_pose(np.eye(3), np.zeros(5), np.ones(3), (0.0, 0.0, 0.0, 1.0))
+    camera.project(np.ones(3)), camera.projection_jacobian(np.ones(3))
+    camera.back_project(np.ones(2), 1.0)
+    one = np.ones(1)
+    for lever in ((-1, NO_LEVER_FRAMES), (2, np.zeros((1, 2, 2)))):
+        _observe(np.ones((1, 2)), one, one, x[None, :], P[None], *camera.pinhole, 1.0,
+                 np.ones(2), PIXEL, *[1.0] * 9, *lever)

@@ -12,7 +12,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .motion import POSITION_INDEX
 
 WALK = 1e-5  # m^2/s: random walk of the offset (a tag changing hands, a bag set down)
 WALKING_SPEED = 0.5  # m/s: slower than this the velocity's direction is no walking direction
@@ -39,13 +38,3 @@ class LeverArm(NamedTuple):
         across = np.einsum("ki,kij,kj->k", left, covariances[:, [1, 3]][:, :, [1, 3]], left)
         frames[(speed < WALKING_SPEED) | (np.sqrt(across) > HEADING_SIGMA * speed)] = 0.0
         return cls(column, frames)
-
-    @property
-    def walking(self) -> np.ndarray:
-        """Which states have a walking direction."""
-        return np.any(self.frames != 0.0, axis=(1, 2))
-
-    def bodies(self, states: np.ndarray) -> np.ndarray:
-        """The body centre (x, y) of each state: tag + W l."""
-        offsets = states[:, self.column:self.column + 2]
-        return states[:, list(POSITION_INDEX)] + np.einsum("kij,kj->ki", self.frames, offsets)

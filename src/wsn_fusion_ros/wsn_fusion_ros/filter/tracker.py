@@ -21,7 +21,7 @@ from numba import njit
 
 from people_detector.detections import Box
 
-from . import ekf, integrity, lever_arm, motion
+from . import camera_measurement, ekf, integrity, lever_arm, motion
 from .camera import CameraModel
 from .camera_check import POSE_CHECK_GATE, POSE_CHECK_NEAR, POSE_CHECK_SIZE, CameraPoseCheck
 from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObservation, FrameBoxes,
@@ -786,6 +786,7 @@ def compile_kernels() -> None:
                  1.0, 1.0, 1.0, 0.0, 0.0)  # the standing fit's (module standing)
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
                    1.0, *NO_CAMERA_ROWS)
+    camera_measurement.compile_kernels(x, P)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
     ekf.update(x, P, *camera_rows)
     ekf.mahalanobis_squared(camera_rows[0][None, :], ekf.innovation_covariance(P, *camera_rows[1:]))
