@@ -67,15 +67,16 @@ def test_anchors_in_a_far_cluster_share_their_correlated_error_anchors_around_do
 
 def test_correlated_errors_grow_only_while_the_innovations_are_not_white():
     rng = np.random.default_rng(1)
-    learner = CorrelationLearner(5.0, 15.0)
+    learner = CorrelationLearner(5.0, 15.0, 3)
+    white, lasting, unseen = range(3)
     error = 0.0
     for k in range(3000):
         stamp = 0.03 * k
         error = 0.95 * error + np.sqrt(1 - 0.95**2) * rng.normal()
-        learner.learn("white", stamp, float(rng.normal()), 1.0)
-        learner.learn("lasting", stamp, error, 1.0)  # a wall on this anchor's path
-    assert learner.scale("white") < 1.5 and learner.scale("lasting") == pytest.approx(10.0)
-    assert learner.scale("unseen") == 1.0 and learner.shared_scale() > 1.5
+        learner.learn(white, stamp, float(rng.normal()), 1.0)
+        learner.learn(lasting, stamp, error, 1.0)  # a wall on this anchor's path
+    assert learner.scale(white) < 1.5 and learner.scale(lasting) == pytest.approx(10.0)
+    assert learner.scale(unseen) == 1.0 and learner.shared_scale() > 1.5
 
 
 def test_white_innovations_of_a_few_ranges_a_second_do_not_grow_the_correlated_errors():
@@ -83,16 +84,15 @@ def test_white_innovations_of_a_few_ranges_a_second_do_not_grow_the_correlated_e
     # average has ~37 products in its 5 s memory and scatters by +-0.16; exp(15 x average) of
     # that scatter alone made the variance factor 3.3 on the mean, 10 on 16 % of the ranges
     rng = np.random.default_rng(3)
-    learner = CorrelationLearner(5.0, 15.0)
-    anchors = [f"anchor_{k}" for k in range(8)]
+    learner = CorrelationLearner(5.0, 15.0, 8)
     scales = []
     for k in range(8 * 3000):
-        anchor = anchors[k % 8]
+        anchor = k % 8
         learner.learn(anchor, k / 30.0, float(rng.normal()), 1.0)
         if k > 8 * 150:
             scales.append(learner.scale(anchor))
     assert np.mean(scales) < 1.5 and np.mean(np.array(scales) >= 10.0) < 0.03
-    assert learner.spread[anchors[0]] == pytest.approx(0.0267, rel=0.05)  # alpha / (2 - alpha)
+    assert learner.spread[0] == pytest.approx(0.0267, rel=0.05)  # alpha / (2 - alpha)
 
 
 def test_uwb_ranges_have_a_bias_per_link_gaps_and_the_radios_limits():

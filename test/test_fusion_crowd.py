@@ -49,25 +49,27 @@ def person_box(camera, x, y):
 
 def test_a_box_is_usable_only_offered_without_a_problem_and_inside_the_gate_around_the_twin():
     """The kernel behind tracker.frame_candidates: every way a box is refused, counted, row by
-    row (a filter with its twin's row, one without a twin)."""
+    row (a filter with its twin's row, one without a twin), and the distances per degree of
+    freedom that binding weighs (the twin's, or the filter's own without one)."""
     low, behind, size = (PROBLEMS.index(p) for p in ("low_score", "behind_camera",
                                                     "implausible_size"))
     problems = np.array([USABLE, low, USABLE, behind, USABLE, USABLE, size, USABLE])
     offered = np.array([True, True, False, True, True, True, True, True])
     twin_problems = np.array([USABLE, USABLE, USABLE, USABLE, size, USABLE, USABLE, USABLE])
     twin_d2 = np.array([1.0, 0.5, 0.5, 0.5, 0.5, 9.0, 0.5, 3.0])
+    own_d2 = np.array([2.0, np.inf, 4.0, np.inf, 6.0, 8.0, np.inf, 10.0])  # the filter's own
 
     def usable(twin_row, gate):
-        return _usable_boxes(np.stack([problems] * 2), np.stack([offered] * 2),
-                             twin_problems[None], twin_d2[None], np.array([twin_row, -1]),
-                             np.full(2, gate))
+        return _usable_boxes(np.stack([problems] * 2), np.stack([own_d2] * 2),
+                             np.stack([offered] * 2), twin_problems[None], twin_d2[None],
+                             np.array([twin_row, -1]), np.full(2, gate), 2)
 
     ok, radio, refused = usable(0, 4.0)
-    assert np.flatnonzero(ok[0]).tolist() == [0, 7] and radio[0, [0, 7]].tolist() == [1.0, 3.0]
+    assert np.flatnonzero(ok[0]).tolist() == [0, 7] and radio[0, [0, 7]].tolist() == [0.5, 1.5]
     assert refused[0, low] == refused[0, behind] == refused[0, size] == 1
     assert refused[0, USABLE] == 2  # box 4: the twin cannot use it; box 5: outside the gate
     assert np.flatnonzero(ok[1]).tolist() == [0, 4, 5, 7] and refused[1, USABLE] == 0
-    assert np.isinf(radio[1]).all()  # no twin: no twin distances
+    np.testing.assert_array_equal(radio[1], own_d2 / 2)  # no twin: its own distances, per dof
     assert np.flatnonzero(usable(0, 0.0)[0][0]).tolist() == [0, 5, 7]
 
 

@@ -76,18 +76,21 @@ def test_predict_with_error_states_is_the_dense_f_p_ft_plus_q():
 
 def test_predicting_several_filters_at_once_is_predicting_each():
     """motion.predict_each (a camera frame predicts every tag in one call) row by row against
-    motion.predict, each filter by its own dt."""
+    motion.predict, each filter from its own stamp; one already past the frame stays."""
     errors = ErrorStates(config().range_errors, ANCHORS, lever_sigma=0.07)
     n = motion.STATE_DIM + errors.dim
     rng = np.random.default_rng(6)
     a = rng.normal(size=(3, n, n))
     states, covariances = rng.normal(size=(3, n)), a @ a.transpose(0, 2, 1) + np.eye(n)
-    dts = np.array([0.0, 0.05, 0.3])
+    stamps = np.array([10.2, 9.95, 9.7])
     noises = errors.noise * np.array([1.0, 2.0, 3.0])[:, None]  # each filter its own
-    together = motion.predict_each(states, covariances, dts, 0.5, errors.decay, noises)
-    for k in range(3):
-        x, P = motion.predict(states[k], covariances[k], dts[k], 0.5, errors.decay, noises[k])
+    reached, *together = motion.predict_each(stamps, states, covariances, 10.0, 0.5,
+                                             errors.decay, noises)
+    np.testing.assert_array_equal(reached, [10.2, 10.0, 10.0])
+    for k, dt in enumerate((0.0, 10.0 - 9.95, 10.0 - 9.7)):
+        x, P = motion.predict(states[k], covariances[k], dt, 0.5, errors.decay, noises[k])
         assert np.array_equal(together[0][k], x) and np.array_equal(together[1][k], P)
+    np.testing.assert_array_equal(together[0][0], states[0])
     assert not np.allclose(together[1][1], together[1][2])
 
 

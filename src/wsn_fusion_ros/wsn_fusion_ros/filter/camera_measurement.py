@@ -54,12 +54,10 @@ class FrameBoxes(NamedTuple):
 
 def prepare_boxes(boxes: Sequence[Box], camera: CameraModel, config: CameraConfig) -> FrameBoxes:
     """FrameBoxes of a frame of `camera`."""
-    n = len(boxes)
-    scores = np.array([b.score for b in boxes], dtype=float)
-    heights = np.array([b.height for b in boxes], dtype=float)
-    centres = np.array([(b.u, b.v) for b in boxes], dtype=float).reshape(n, 2)
-    debiased = centres - heights[:, None] * np.asarray(config.box_centre_bias, dtype=float)
-    return FrameBoxes(boxes, scores, heights, camera.undistort(debiased))
+    table = np.array([(b.u, b.v, b.height, b.score) for b in boxes], dtype=float).reshape(-1, 4)
+    heights = table[:, 2]
+    debiased = table[:, :2] - heights[:, None] * np.asarray(config.box_centre_bias, dtype=float)
+    return FrameBoxes(boxes, table[:, 3], heights, camera.undistort(debiased))
 
 
 PROBLEMS = (None, "low_score", "behind_camera", "implausible_size")  # BoxObservations.problems
@@ -137,7 +135,8 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray
     column, frames = (-1, NO_LEVER_FRAMES) if lever is None else (lever.column, lever.frames)
     pin = camera.pinhole
     observed = _observe(
-        np.ascontiguousarray(frame.pixels), frame.heights, frame.scores, np.ascontiguousarray(states, dtype=float),
+        np.ascontiguousarray(frame.pixels), np.ascontiguousarray(frame.heights),
+        np.ascontiguousarray(frame.scores), np.ascontiguousarray(states, dtype=float),
         np.ascontiguousarray(covariances, dtype=float), *pin, camera.focal_length,
         camera.image_plane_direction, MEASUREMENTS.index(config.measurement), tag_height,
         config.person_height, config.height_ratio_max, config.min_score,

@@ -82,17 +82,20 @@ def _predict_into(x, P, dt, q, error_decay, error_noise, x_new, P_new):  # pragm
 
 
 @njit(cache=True)
-def predict_each(states: np.ndarray, covariances: np.ndarray, dts: np.ndarray, q: float,
-                 error_decay: np.ndarray, error_noises: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """`predict` of several filters of one state layout (rows of `states`, with their
-    `covariances` and `error_noises`), each by its own dt, in one compiled call (a camera
-    frame predicts every tag)."""
-    predicted, spread = np.empty_like(states), np.empty_like(covariances)
+def predict_each(stamps: np.ndarray, states: np.ndarray, covariances: np.ndarray, stamp: float,
+                 q: float, error_decay: np.ndarray, error_noises: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`predict` of several filters of one state layout (rows of `states`, at `stamps`, with
+    their `covariances` and `error_noises`) to `stamp`, in one compiled call (a camera frame
+    predicts every tag); a filter already past `stamp` stays as it is. Returns the stamps
+    (each filter's, or `stamp`), states and covariances."""
+    reached, predicted = np.empty_like(stamps), np.empty_like(states)
+    spread = np.empty_like(covariances)
     for k in range(states.shape[0]):
-        _predict_into(states[k], covariances[k], dts[k], q, error_decay, error_noises[k],
-                      predicted[k], spread[k])
-    return predicted, spread
+        reached[k] = max(stamp, stamps[k])
+        _predict_into(states[k], covariances[k], max(0.0, stamp - stamps[k]), q, error_decay,
+                      error_noises[k], predicted[k], spread[k])
+    return reached, predicted, spread
 
 
 NO_ERROR_STATES = np.zeros(0)  # error_decay and error_noise of a filter with no error states

@@ -69,6 +69,9 @@ class NoiseLearner:
         return {anchor: float(np.sqrt(v)) for anchor, v in self.learned.items()}
 
 
+RHO, SPREAD, PREVIOUS_STAMP, PREVIOUS_Z, SEEN = range(5)  # CorrelationLearner.state's columns
+
+
 class CorrelationLearner:
     """How large each anchor's correlated error is now, from whether its innovations are white:
     in a filter whose model fits, successive innovations of an anchor are uncorrelated (Mehra
@@ -76,7 +79,7 @@ class CorrelationLearner:
     product, averaged with time constant `memory` (s), raises the variance of the anchor's own
     correlated error by exp(`gain` x average) while positive (an error that lasts longer than
     the model allows: a wall or a body in the way), within [1, `limit`]; the shared error's by
-    the mean of the anchors' averages.
+    the mean of the averages of the anchors that have one.
 
     The average is an estimate with a spread of its own: for white innovations the products
     have mean 0 and variance 1 and are uncorrelated, so it scatters with variance `spread`, the
@@ -85,49 +88,81 @@ class CorrelationLearner:
     too large on the mean by exp(gain^2 spread / 2) (a log-normal's mean), which read a
     white-noise tag's scatter as correlated error: variance 2-10x on its anchors a fifth of the
     time. The factor is therefore exp(gain x (average - gain x spread / 2)), whose mean is
-    exp(gain x the true average) for a normal scatter."""
+    exp(gain x the true average) for a normal scatter.
 
-    def __init__(self, memory: float, gain: float, limit: float = 10.0,
+    Anchors are rows 0..`anchors`-1 (the tracker's anchor_index); `state` holds each one's
+    average (RHO), its SPREAD, the PREVIOUS_STAMP and PREVIOUS_Z of its last innovation and
+    whether it has an average yet (SEEN), for the compiled `learn` (_learn)."""
+
+    def __init__(self, memory: float, gain: float, anchors: int, limit: float = 10.0,
                  max_gap: float = 1.0) -> None:
         self.memory, self.gain, self.limit, self.max_gap = memory, gain, limit, max_gap
-        self.rho: dict[str, float] = {}
-        self.spread: dict[str, float] = {}  # the average's variance for white innovations
-        self.previous: dict[str, tuple[float, float]] = {}
+        self.state = np.zeros((anchors, 5))
+        self.state[:, PREVIOUS_STAMP] = np.nan  # no innovation yet
 
-    def scale(self, anchor: str) -> float:
+    def scale(self, anchor: int) -> float:
         """The factor on the variance of an anchor's own correlated error."""
-        return self._scale(self.rho.get(anchor, 0.0), self.spread.get(anchor, 0.0))
+        return _scale(self.state[anchor, RHO], self.state[anchor, SPREAD], self.gain, self.limit)
 
     def shared_scale(self) -> float:
         """The factor on the variance of the correlated error all anchors share (the mean of
         the anchors' averages, whose spread is the sum of theirs over n^2)."""
-        n = len(self.rho)
-        return (self._scale(sum(self.rho.values()) / n, sum(self.spread.values()) / n**2)
-                if n else 1.0)
+        return _shared_scale(self.state, self.gain, self.limit)
 
-    def _scale(self, rho: float, spread: float) -> float:
-        exponent = self.gain * (rho - 0.5 * self.gain * spread)
-        return min(max(math.exp(min(exponent, 700.0)), 1.0), self.limit)
+    @property
+    def spread(self) -> np.ndarray:
+        """Each anchor's average's variance for white innovations."""
+        return self.state[:, SPREAD]
 
-    def resize(self, noise: np.ndarray, base: np.ndarray, anchor: str, own: int,
-               shared: int) -> None:
-        """Set the noise of the anchor's own correlated error (index `own` of an
-        ErrorStates.noise array) and of the shared one (`shared`) to `base` (the same at scale
-        1) times their scales."""
-        noise[own] = base[own] * self.scale(anchor)
-        noise[shared] = base[shared] * self.shared_scale()
+    def learn(self, anchor: int, stamp: float, innovation: float, variance: float,
+              noise: np.ndarray | None = None, base: np.ndarray | None = None, own: int = 0,
+              shared: int = 0) -> None:
+        """Take in one applied range's innovation (m) and its variance (m^2, h P h^T + r); given
+        `noise` (an ErrorStates.noise array), set its anchor's own correlated error (index
+        `own`) and the shared one (`shared`) to `base` (the same at scale 1) times their
+        scales."""
+        resize = noise is not None
+        _learn(self.state, anchor, stamp, innovation, variance, self.memory, self.max_gap,
+               self.gain, self.limit, noise if resize else _NO_NOISE,
+               base if resize else _NO_NOISE, own, shared, resize)
 
-    def learn(self, anchor: str, stamp: float, innovation: float, variance: float) -> None:
-        """Take in one applied range's innovation (m) and its variance (m^2, h P h^T + r)."""
-        z = innovation / math.sqrt(variance)
-        previous = self.previous.get(anchor)
-        self.previous[anchor] = (stamp, z)
-        elapsed = stamp - previous[0] if previous is not None else np.inf
-        if self.memory and elapsed <= self.max_gap:
-            alpha = 1.0 - math.exp(-elapsed / self.memory)
-            rho = self.rho.get(anchor, 0.0)
-            self.rho[anchor] = rho + alpha * (z * previous[1] - rho)
-            self.spread[anchor] = (1.0 - alpha)**2 * self.spread.get(anchor, 0.0) + alpha**2
+
+_NO_NOISE = np.zeros(0)
+
+
+@njit(cache=True)
+def _scale(rho, spread, gain, limit):  # pragma: no cover  (compiled by numba)
+    exponent = gain * (rho - 0.5 * gain * spread)
+    return min(max(math.exp(min(exponent, 700.0)), 1.0), limit)
+
+
+@njit(cache=True)
+def _shared_scale(state, gain, limit):  # pragma: no cover  (compiled by numba)
+    n, rho, spread = 0, 0.0, 0.0
+    for k in range(state.shape[0]):
+        if state[k, SEEN]:
+            n += 1
+            rho += state[k, RHO]
+            spread += state[k, SPREAD]
+    return _scale(rho / n, spread / n**2, gain, limit) if n else 1.0
+
+
+@njit(cache=True)
+def _learn(state, anchor, stamp, innovation, variance, memory, max_gap, gain, limit, noise, base,
+           own, shared, resize):  # pragma: no cover  (compiled by numba)
+    """CorrelationLearner.learn as one kernel."""
+    z = innovation / math.sqrt(variance)
+    row = state[anchor]
+    elapsed = stamp - row[PREVIOUS_STAMP]  # NaN without a previous innovation: not <= max_gap
+    if memory and elapsed <= max_gap:
+        alpha = 1.0 - math.exp(-elapsed / memory)
+        row[RHO] += alpha * (z * row[PREVIOUS_Z] - row[RHO])
+        row[SPREAD] = (1.0 - alpha)**2 * row[SPREAD] + alpha**2
+        row[SEEN] = 1.0
+    row[PREVIOUS_STAMP], row[PREVIOUS_Z] = stamp, z
+    if resize:
+        noise[own] = base[own] * _scale(row[RHO], row[SPREAD], gain, limit)
+        noise[shared] = base[shared] * _shared_scale(state, gain, limit)
 
 
 @njit(cache=True)
@@ -137,13 +172,18 @@ def error_weights(position, anchors, anchor_index, kinds, tag_height):  # pragma
     bias, g_a for the shared correlated error, sqrt(1 - g_a^2) for the anchor's own (module
     docstring)."""
     n = anchors.shape[0]
-    directions = np.empty((n, 3))
-    mean = np.zeros(3)
+    mean_x = mean_y = mean_z = 0.0  # of the unit directions; then anchor_index's own
+    own_x = own_y = own_z = 0.0
     for k in range(n):
-        d = anchors[k] - np.array([position[0], position[1], tag_height])
-        directions[k] = d / max(np.sqrt(np.sum(d * d)), 1e-9)
-        mean += directions[k] / n
-    share = min(1.0, max(0.0, np.sum(directions[anchor_index] * mean)))
+        dx, dy = anchors[k, 0] - position[0], anchors[k, 1] - position[1]
+        dz = anchors[k, 2] - tag_height
+        norm = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
+        mean_x += dx / norm / n
+        mean_y += dy / norm / n
+        mean_z += dz / norm / n
+        if k == anchor_index:
+            own_x, own_y, own_z = dx / norm, dy / norm, dz / norm
+    share = min(1.0, max(0.0, own_x * mean_x + own_y * mean_y + own_z * mean_z))
     weights = np.empty(kinds.shape[0])
     for k in range(kinds.shape[0]):
         if kinds[k] == BIAS:

@@ -99,7 +99,8 @@ class StandingFit:
         self.P[VELOCITY, :] = 0.0
         self.P[:, VELOCITY] = 0.0
         self.noise = moving.errors.noise.copy()
-        self.correlation = CorrelationLearner(moving.correlation.memory, moving.correlation.gain)
+        self.correlation = CorrelationLearner(moving.correlation.memory, moving.correlation.gain,
+                                              len(moving.anchor_rows))
         self.heard, self.floor_stamp = {}, -math.inf
 
     def add_range(self, m: RangeMeasurement, moving: TagTracker) -> None:
@@ -135,9 +136,9 @@ class StandingFit:
         if self.link_sigma and m.stamp - self.floor_stamp >= FLOOR_REFRESH_S:
             self._refresh_floor(m.stamp, moving)
         if errors.shared is not None and self.correlation.memory:
-            self.correlation.learn(m.anchor_id, m.stamp, innovation, s_fit)
-            self.correlation.resize(self.noise, moving.correlated_noise, m.anchor_id,
-                                    errors.own[m.anchor_id], errors.shared)
+            self.correlation.learn(moving.anchor_index[m.anchor_id], m.stamp, innovation, s_fit,
+                                   self.noise, moving.correlated_noise, errors.own[m.anchor_id],
+                                   errors.shared)
 
     def _refresh_floor(self, stamp: float, moving: TagTracker) -> None:
         """The covariance floor of the links heard in the last `min_s` (module docstring)."""

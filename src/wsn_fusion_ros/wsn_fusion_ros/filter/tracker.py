@@ -136,7 +136,7 @@ class TagTracker:
         self.huber_k = config.range_errors.excess_huber_k if sequential else 0.0
         self.correlation = CorrelationLearner(
             config.range_errors.whiteness_memory if sequential else 0.0,
-            config.range_errors.whiteness_gain)
+            config.range_errors.whiteness_gain, len(self.anchors))
         self.correlated_noise = self.errors.noise.copy()  # at scale 1 (CorrelationLearner)
         self.counts: Counter[str] = Counter()
         self.range_window = RangeWindow(config.window_size)
@@ -248,8 +248,8 @@ class TagTracker:
         """(squared distance, box index) of the candidate nearest the prediction, unless a rival
         inside the gate is nearly as near."""
         distances, indices = candidates.distances, candidates.indices
-        if not len(indices):
-            return None
+        if len(indices) < 2:  # no rival
+            return (float(distances[0]), int(indices[0])) if len(indices) else None
         order = np.argsort(distances, kind="stable")
         best, rivals = order[0], order[1:]
         rivals = rivals[ekf.passes_gate(distances[rivals], self.camera_gate(seen.dof))]
@@ -309,7 +309,8 @@ class TagTracker:
         """Gate and fuse box `index` of a camera frame seen in `view` (sequential mode): the
         filter takes on the view's prediction and updates it."""
         observation = view.seen.observation(index)
-        if not ekf.passes_gate(distance_squared, self.camera_gate(observation.dof)):
+        gate = self.camera_gate(observation.dof)
+        if gate > 0.0 and not distance_squared <= gate:  # ekf.passes_gate, on one distance
             self.counts["rejected_detections.gated"] += 1
             return None
         self.x, self.P, self.stamp = view.prior.x, view.prior.P, view.prior.stamp
@@ -452,9 +453,9 @@ class TagTracker:
         errors = self.errors
         if errors.shared is None or not self.correlation.memory:
             return
-        self.correlation.learn(anchor, stamp, innovation, variance)
-        self.correlation.resize(errors.noise, self.correlated_noise, anchor, errors.own[anchor],
-                                errors.shared)
+        self.correlation.learn(self.anchor_index[anchor], stamp, innovation, variance,
+                               errors.noise, self.correlated_noise, errors.own[anchor],
+                               errors.shared)
 
     def _after_rejection(self) -> Estimate | None:
         """Too many gated ranges in a row mean the track is lost: start again from the ranges."""
@@ -577,12 +578,12 @@ def frame_candidates(trackers: Sequence[TagTracker], views: FrameViews, offered:
     gates = np.array([ekf.gate_for_dof(g or config.gate_camera_chi2, dof) for g in radio_gates_1dof])
     twins = views.twins
     twin_seen = (NO_TWIN_ROWS if twins is None else (twins.problems, twins.distances))
-    usable, radio, refused = _usable_boxes(fused.problems, offered, *twin_seen, views.twin_rows,
-                                           gates)
-    for row, problem in zip(*np.nonzero(refused)):
-        reason = "radio_disagrees" if problem == USABLE else PROBLEMS[problem]
-        trackers[row].counts[f"rejected_detections.{reason}"] += int(refused[row, problem])
-    radio = np.where(views.twin_rows[:, None] < 0, fused.distances, radio) / dof
+    usable, radio, refused = _usable_boxes(fused.problems, fused.distances, offered, *twin_seen,
+                                           views.twin_rows, gates, dof)
+    if refused.any():
+        for row, problem in zip(*np.nonzero(refused)):
+            reason = "radio_disagrees" if problem == USABLE else PROBLEMS[problem]
+            trackers[row].counts[f"rejected_detections.{reason}"] += int(refused[row, problem])
     return FrameCandidates(usable, fused.distances, radio)
 
 
@@ -659,12 +660,10 @@ def feed_pose_check(trackers: Sequence[TagTracker], views: FrameViews, frame_id:
 def _predicted_together(filters: Sequence[TagTracker], stamp: float) -> Priors:
     """`TagTracker.predicted` of started filters of one layout, all at once, stacked."""
     first = filters[0]
-    last = np.array([f.stamp for f in filters])
-    states, covariances = motion.predict_each(  # np.array stacks in C; np.stack in Python
-        np.array([f.x for f in filters]), np.array([f.P for f in filters]),
-        np.maximum(0.0, stamp - last), first.config.process_noise_q,
-        first.errors.decay, np.array([f.errors.noise for f in filters]))
-    return Priors(np.maximum(stamp, last), states, covariances)
+    return Priors(*motion.predict_each(  # np.array stacks in C; np.stack in Python
+        np.array([f.stamp for f in filters]), np.array([f.x for f in filters]),
+        np.array([f.P for f in filters]), stamp, first.config.process_noise_q,
+        first.errors.decay, np.array([f.errors.noise for f in filters])))
 
 
 NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0)))
@@ -673,18 +672,21 @@ PROBLEM_COUNT = len(PROBLEMS)
 
 
 @njit(cache=True)
-def _usable_boxes(problems, offered, twin_problems, twin_distances, twin_rows,
-                  gates):  # pragma: no cover
+def _usable_boxes(problems, distances, offered, twin_problems, twin_distances, twin_rows, gates,
+                  dof):  # pragma: no cover
     """The boxes of a frame each filter (row) may use, as one kernel: of the `offered` ones,
     those without a problem (camera_measurement.PROBLEMS) and, where the filter has a radio
     twin (`twin_rows[k]` >= 0: the row of its problems and squared distances), inside the
     chi-square gate `gates[k]` around the twin's prediction (<= 0: no gate; a box the twin
-    cannot use is outside). Returns which are usable (rows x boxes), their twin distances
-    (infinite elsewhere), and the boxes refused per row and problem, the twin's refusals in the
-    USABLE slot."""
+    cannot use is outside). Returns which are usable (rows x boxes), their twin distances per
+    degree of freedom `dof` (infinite elsewhere; the filter's own `distances` without a twin),
+    and the boxes refused per row and problem, the twin's refusals in the USABLE slot."""
     rows, n = problems.shape
     usable = np.zeros((rows, n), dtype=np.bool_)
     radio = np.full((rows, n), np.inf)
+    for k in range(rows):
+        if twin_rows[k] < 0:
+            radio[k] = distances[k] / dof
     refused = np.zeros((rows, PROBLEM_COUNT), dtype=np.int64)
     for k in range(rows):
         twin, gate = twin_rows[k], gates[k]
@@ -699,7 +701,7 @@ def _usable_boxes(problems, offered, twin_problems, twin_distances, twin_rows,
                 if not (np.isfinite(d) and (gate <= 0.0 or d <= gate)):
                     refused[k, USABLE] += 1
                     continue
-                radio[k, j] = d
+                radio[k, j] = d / dof
             usable[k, j] = True
     return usable, radio, refused
 
@@ -775,10 +777,10 @@ def compile_kernels() -> None:
     x, P, anchor = np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), np.ones(3)
     none = motion.NO_ERROR_STATES
     motion.predict(x, P, 0.1, 0.1, none, none)
-    motion.predict_each(x[None, :], P[None, :, :], np.full(1, 0.1), 0.1, none, none[None, :])
+    motion.predict_each(np.zeros(1), x[None, :], P[None, :, :], 0.1, 0.1, none, none[None, :])
     for twin, row in ((NO_TWIN_ROWS, -1), ((np.zeros((1, 1), dtype=np.int64), np.ones((1, 1))), 0)):
-        _usable_boxes(np.zeros((1, 1), dtype=np.int64), np.ones((1, 1), dtype=bool), *twin,
-                      np.full(1, row), np.ones(1))
+        _usable_boxes(np.zeros((1, 1), dtype=np.int64), np.ones((1, 1)),
+                      np.ones((1, 1), dtype=bool), *twin, np.full(1, row), np.ones(1), 2)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
     _range_step(x, P, 0.1, 0.1, none, none, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS,
                 np.ones(motion.STATE_DIM), 1.0, 1.0, 1.0, 0.0, 0.0)
@@ -787,6 +789,7 @@ def compile_kernels() -> None:
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
                    1.0, *NO_CAMERA_ROWS)
     camera_measurement.compile_kernels(x, P)
+    CorrelationLearner(1.0, 1.0, 1).learn(0, 0.0, 0.0, 1.0, np.ones(2), np.ones(2), 0, 1)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
     ekf.update(x, P, *camera_rows)
     ekf.mahalanobis_squared(camera_rows[0][None, :], ekf.innovation_covariance(P, *camera_rows[1:]))
