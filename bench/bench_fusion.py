@@ -21,10 +21,12 @@ from wsn_fusion_ros.params import build_config, load_params_file
 from wsn_fusion_ros.filter.ranges import multilaterate, predicted_range, range_jacobian
 
 ROOT = Path(__file__).resolve().parents[1]
+TARGETS = {("hallway_away", "sequential"): ">= 800x (issue 29)"}
 ANCHOR = (0.0, 2.0, 2.2)
 X0, P0 = np.array([1.0, 0.2, 5.0, -0.1]), np.diag([0.3, 0.5, 0.2, 0.5])
 MEASURED, VARIANCE, TAG_HEIGHT = 3.9, 0.2, 1.0
 REPEATS, NUMBER = 5, 5000
+FILTER_REPEATS = 15  # a whole bag is short: more repeats for a best that holds on a busy host
 
 
 def ours() -> None:
@@ -60,7 +62,7 @@ def core_seconds(bag: Path, params: Path, mode: str) -> tuple[float, float, floa
     """Best wall time of decoding the bag and of running both filters over it; bag duration."""
     config = build_config(load_params_file(params) | {"mode": mode})
     read_s = filters_s = float("inf")
-    for _ in range(REPEATS):
+    for _ in range(FILTER_REPEATS):
         start = time.perf_counter()
         data = load_bag(bag, config.tag_ids)
         ranges = data.ranges[config.tag_ids[0]]
@@ -90,7 +92,7 @@ def main() -> None:
         "Range update: one sequential range update (Jacobian, innovation, scalar Joseph update) "
         "against FilterPy's ExtendedKalmanFilter with the same Jacobian and h functions, best of "
         f"{REPEATS} × {NUMBER} calls. Real-time factor: the bag's duration over the best of "
-        f"{REPEATS} wall times of the fused and WSN-only filters (`run_fusion`) over the decoded "
+        f"{FILTER_REPEATS} wall times of the fused and WSN-only filters (`run_fusion`) over the decoded "
         "bag (bags/ from `make bags`), per mode; decoding and the whole `evaluate` command are "
         "timed apart.",
         "",
@@ -105,7 +107,8 @@ def main() -> None:
             read_s, filters_s, duration, count = core_seconds(path, params, mode)
             lines.append(f"| {bag}, {mode}: fused + WSN-only filters over the decoded bag, "
                          f"real-time factor | **{duration / filters_s:.0f}x** ({count} measurements "
-                         f"in {filters_s * 1e3:.0f} ms for {duration:.1f} s of data) | >= 300x |")
+                         f"in {filters_s * 1e3:.0f} ms for {duration:.1f} s of data) | "
+                         f"{TARGETS.get((bag, mode), '>= 300x')} |")
         lines.append(f"| {bag}: decoding the bag with rosbags (shared by both modes), real-time "
                      f"factor | {duration / read_s:.0f}x ({read_s * 1e3:.0f} ms) | - |")
         full = cli_seconds(path, params)

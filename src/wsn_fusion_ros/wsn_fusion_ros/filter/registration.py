@@ -499,6 +499,7 @@ class Registration:
         self.registrars = {(tag, name): Registrar(self.config, tag, name)
                            for tag in self.tag_ids for name in ("fused", "wsn")}
         self._ranged: dict[str, float] = {}  # tag -> stamp of its WSN-only twin's last update
+        self._standing: dict[str, tuple] = {}  # tag -> (standing estimate, its P(inside))
 
     def observe(self, tag_id: str, filter_name: str, stamp: float, mean: Sequence[float],
                 cov: np.ndarray, standing: tuple[np.ndarray, np.ndarray] | None = None
@@ -515,7 +516,13 @@ class Registration:
         elif stamp - self._ranged.get(tag_id, -math.inf) > self.config.gap_s:
             registrar.lost()
             return None
-        p = inside_probability(*(standing or (mean, cov)), self.config.packed_interior)
+        if standing is None:
+            p = inside_probability(mean, cov, self.config.packed_interior)
+        else:  # both filters pass the fit's one estimate: P(inside) once
+            seen, p = self._standing.get(tag_id, (None, 0.0))
+            if seen is not standing:
+                p = inside_probability(*standing, self.config.packed_interior)
+                self._standing[tag_id] = (standing, p)
         transition = registrar.update(stamp, p, mean)
         if transition is not None:
             self.transitions.append(transition)
@@ -529,6 +536,7 @@ class Registration:
     def reset(self) -> None:
         """Time went back: every registrar starts again."""
         self._ranged.clear()
+        self._standing.clear()
         for registrar in self.registrars.values():
             registrar.reset()
 

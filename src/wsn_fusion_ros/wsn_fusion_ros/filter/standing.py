@@ -56,7 +56,6 @@ from .tracker import range_update
 if TYPE_CHECKING:
     from .tracker import RangeMeasurement, TagTracker
 
-POSITION = list(motion.POSITION_INDEX)  # the motion state's position columns (its diagonal)
 VELOCITY = [1, 3]  # its velocity columns, held at zero by the fit
 FLOOR_REFRESH_S = 0.5  # s between recomputations of the covariance floor (the fit moves slowly)
 
@@ -87,6 +86,7 @@ class StandingFit:
         self.heard: dict[int, float] = {}  # anchor row -> stamp of its last range in the fit
         self.floor = np.zeros((2, 2))  # the links' lasting errors' share (module docstring)
         self.floor_stamp = -math.inf
+        self._offered: tuple | None = None  # (stamp, estimate) last made, until the fit changes
 
     def start(self, stamp: float, moving: TagTracker) -> None:
         """(Re)start the fit at the moving filter's state and covariance, velocity zeroed, with
@@ -102,10 +102,12 @@ class StandingFit:
         self.correlation = CorrelationLearner(moving.correlation.memory, moving.correlation.gain,
                                               len(moving.anchor_rows))
         self.heard, self.floor_stamp = {}, -math.inf
+        self._offered = None
 
     def add_range(self, m: RangeMeasurement, moving: TagTracker) -> None:
         """One range the moving filter (the tag's WSN-only TagTracker) has just applied."""
         applied = moving.last_innovation  # None: the filter has just (re)started
+        self._offered = None
         if applied is None:
             self.reset()
             self.moving_since = m.stamp
@@ -118,7 +120,8 @@ class StandingFit:
         self.stamp = m.stamp
         errors = moving.errors
         x, P = motion.predict(self.x, self.P, dt, 0.0, errors.decay, self.noise)
-        P[POSITION, POSITION] += self.walk * dt
+        P[0, 0] += self.walk * dt  # the position's random walk (x and y, motion.POSITION_INDEX)
+        P[2, 2] += self.walk * dt
         variance = applied[2]
         self.x, self.P, _, innovation, hph = range_update(
             x, P, moving.anchor_rows, moving.anchor_index[m.anchor_id],
@@ -159,9 +162,13 @@ class StandingFit:
 
     def estimate(self, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
         """The standing estimate at `stamp` (position mean, m, and 2x2 covariance, m^2), or None
-        while the tag is not known to stand still."""
+        while the tag is not known to stand still; the same object again for the same stamp
+        until the fit changes (the tag's two filters ask for each range)."""
         if not self.standing(stamp):
             return None
-        grow = self.walk * max(stamp - self.stamp, 0.0)
-        return (motion.position(self.x).copy(),
-                motion.position_covariance(self.P) + np.eye(2) * grow + self.floor)
+        if self._offered is None or self._offered[0] != stamp:
+            grow = self.walk * max(stamp - self.stamp, 0.0)
+            self._offered = (stamp, (motion.position(self.x).copy(),
+                                     motion.position_covariance(self.P) + np.eye(2) * grow
+                                     + self.floor))
+        return self._offered[1]
