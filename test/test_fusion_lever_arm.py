@@ -9,7 +9,7 @@ from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
 from wsn_fusion_ros.filter.camera import CameraModel, look_at_orientation
 from wsn_fusion_ros.filter.camera_measurement import observe_frame, prepare_boxes
-from wsn_fusion_ros.filter.lever_arm import LeverArm
+from wsn_fusion_ros.filter.lever_arm import walking_frames
 from wsn_fusion_ros.filter.tracker import TagTracker
 from wsn_fusion_ros.params import ParamError, build_config, load_params_file
 from people_detector.detections import Box
@@ -20,13 +20,13 @@ SURE = np.diag([0.1, 0.01, 0.1, 0.01, 0.01, 0.01])[None]
 
 
 def test_the_walking_frame_points_ahead_and_left_and_is_left_out_standing_or_unsure():
-    lever = LeverArm.of(4, WALKING_NORTH, SURE)
-    np.testing.assert_allclose(lever.frames[0], [[0.0, -1.0], [1.0, 0.0]], atol=1e-12)
+    np.testing.assert_allclose(walking_frames(WALKING_NORTH, SURE)[0], [[0.0, -1.0], [1.0, 0.0]],
+                               atol=1e-12)
     standing = WALKING_NORTH * [1, 0, 1, 0.2, 1, 1]  # 0.24 m/s
     unsure = SURE.copy()
     unsure[0, 1, 1] = 1.0  # sideways velocity sigma 1 m/s at 1.2 m/s: direction unknown
     for states, covariances in ((standing, SURE), (WALKING_NORTH, unsure)):
-        assert not LeverArm.of(4, states, covariances).frames.any()
+        assert not walking_frames(states, covariances).any()
 
 
 def test_the_box_is_compared_with_the_body_the_offset_places_and_its_jacobian_matches():
@@ -35,15 +35,14 @@ def test_the_box_is_compared_with_the_body_the_offset_places_and_its_jacobian_ma
                                    position, look_at_orientation(position, [2.0, 5.0, 0.0]))
     config = build_config(load_params_file(ROOT / "bags" / "crowd.yaml")).camera
     frame = prepare_boxes([Box(330.0, 250.0, 20.0, 50.0, 0.9)], camera, config)
-    lever = LeverArm.of(4, WALKING_NORTH, SURE)
-    seen = observe_frame(frame, WALKING_NORTH, SURE, camera, config, 1.0, "", lever).seen(0)
+    seen = observe_frame(frame, WALKING_NORTH, SURE, camera, config, 1.0, "", 4).seen(0)
     body, _ = camera.project([2.0 - 0.15, 5.0 + 0.1, config.box_centre_height])  # tag + W l
     np.testing.assert_allclose(seen.innovations[0], frame.pixels[0] - body, atol=1e-9)
     for column in (4, 5):
         step = np.zeros_like(WALKING_NORTH)
         step[0, column] = 1e-5
         moved = observe_frame(frame, WALKING_NORTH + step, SURE, camera, config, 1.0, "",
-                              lever).seen(0)
+                              4).seen(0)
         numeric = (seen.innovations[0] - moved.innovations[0]) / 1e-5
         np.testing.assert_allclose(seen.H[:, column], numeric, rtol=1e-4)
     assert np.all(np.any(seen.H[:, 4:] != 0.0, axis=0))  # ahead moves v, left moves u

@@ -23,7 +23,7 @@ from .evaluation import BagData, check_ranges, load_bag, run_fusion
 from .filter.camera import CameraModel
 from .filter.motion import position, position_covariance
 from .filter.smoother import rts_smooth
-from .filter.lever_arm import LeverArm
+from .filter.lever_arm import walking_frames
 from .filter.tracker import Estimate
 from .params import (CAMERA_POSE_KEYS, MAIN_CAMERA, NODE_NAME, SPECS, CameraConfig, FusionConfig,
                      build_config, load_params_file)
@@ -108,7 +108,7 @@ def sightings_of(camera_frame: str, data: BagData, tracks: dict[str, list[Estima
         states, covariances = track_at(estimates, stamps)
         known = ~np.isnan(states[:, 0])
         walking = np.zeros((len(stamps), 2, 2))
-        walking[known] = LeverArm.of(0, states[known], covariances[known]).frames
+        walking[known] = walking_frames(states[known], covariances[known])
         for (stamp, boxes), x, P, W in zip(frames, states, covariances, walking):
             if np.isnan(x[0]):
                 continue

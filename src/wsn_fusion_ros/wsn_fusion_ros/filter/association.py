@@ -77,6 +77,6 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
                 0.0 if column is None else float(candidates.radio[row, column])):
             continue
         if column is not None:
-            updates.append((tag, tracker.apply_camera(views.view(row)[0], column,
-                                                      cost[row, column])))
+            own, twin = views.view(row)
+            updates.append((tag, tracker.apply_camera(own, column, cost[row, column], twin)))
     return updates

@@ -121,18 +121,16 @@ class FrameObservations(NamedTuple):
 
 MEASUREMENTS = ("paper", "image_plane", "pixel")  # camera.measurement, as _observe takes it
 PAPER, IMAGE_PLANE, PIXEL = range(len(MEASUREMENTS))
-NO_LEVER_FRAMES = np.zeros((0, 2, 2))
 
 
 def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray,
                   camera: CameraModel, config: CameraConfig, tag_height: float,
-                  camera_frame: str = "", lever: lever_arm.LeverArm | None = None
+                  camera_frame: str = "", lever_column: int | None = None
                   ) -> FrameObservations:
     """Each box of a frame as an observation given each of several predicted states (rows of
     `states`, one per tag, with their `covariances`), computed for all the tags at once in one
-    compiled call (_observe); `lever`: where the states keep the tag's offset from the body, if
-    they do (module lever_arm; pixel measurement only)."""
-    column, frames = (-1, NO_LEVER_FRAMES) if lever is None else (lever.column, lever.frames)
+    compiled call (_observe); `lever_column`: where the states keep the tag's offset from the
+    body, if they do (module lever_arm; pixel measurement only)."""
     pin = camera.pinhole
     observed = _observe(
         np.ascontiguousarray(frame.pixels), np.ascontiguousarray(frame.heights),
@@ -141,15 +139,16 @@ def observe_frame(frame: FrameBoxes, states: np.ndarray, covariances: np.ndarray
         camera.image_plane_direction, MEASUREMENTS.index(config.measurement), tag_height,
         config.person_height, config.height_ratio_max, config.min_score,
         config.box_centre_height, config.sigma_pixels, config.sigma_obj,
-        config.sigma_tag_offset, config.lever_arm_sway, column, frames)
+        config.sigma_tag_offset, config.lever_arm_sway,
+        -1 if lever_column is None else lever_column)
     return FrameObservations(*observed, frame, camera_frame)
 
 
 @njit(cache=True, error_model="numpy")
 def _observe(pixels, heights, scores, states, covariances, AR, At, normal_inverse, R_cam, t_cam,
              fx, fy, focal, direction, kind, tag_height, person_height, ratio_max, min_score,
-             centre_height, sigma_pixels, sigma_obj, sigma_offset, lever_sway, lever_column,
-             lever_frames):  # pragma: no cover  (compiled by numba)
+             centre_height, sigma_pixels, sigma_obj, sigma_offset, lever_sway,
+             lever_column):  # pragma: no cover  (compiled by numba)
     """The kernel of observe_frame: (innovations, H, R, problems, distances) of FrameObservations.
 
     Per state: the tag's depth lambda (Eq. 14) gives the expected box height, against which a
@@ -158,15 +157,16 @@ def _observe(pixels, heights, scores, states, covariances, AR, At, normal_invers
     observes its world x (H = [1 0 0 0], sigma_obj^2, Eq. 22); `image_plane` the back-projected
     point along the image's horizontal axis, variance (sigma_px lambda / f)^2 plus the tag's
     offset; `pixel` the box centre against the projected body centre (the tag plus W l, module
-    lever_arm, when `lever_column` >= 0) with the projection's Jacobian J, R = sigma_px^2 I +
-    J J^T spread^2 (the offset's spread: `lever_sway` while walking with a lever arm)."""
+    lever_arm, when `lever_column` >= 0: l there, W from the state's walking direction) with the
+    projection's Jacobian J, R = sigma_px^2 I + J J^T spread^2 (the offset's spread:
+    `lever_sway` while walking with a lever arm)."""
     count, size = states.shape
     n = pixels.shape[0]
     dof = 2 if kind == PIXEL else 1
     innovations = np.empty((count, n, dof))
     H, R = np.zeros((count, dof, size)), np.zeros((count, dof, dof))
     problems = np.empty((count, n), dtype=np.int64)
-    point, J = np.empty(3), np.empty((2, 3))
+    point, J, W = np.empty(3), np.empty((2, 3)), np.empty((2, 2))
     for k in range(count):
         point[0], point[1], point[2] = states[k, 0], states[k, 2], tag_height
         lam = project_point(AR, At, point)[2]
@@ -184,9 +184,11 @@ def _observe(pixels, heights, scores, states, covariances, AR, At, normal_invers
             else:
                 problems[k, j] = IMPLAUSIBLE_SIZE
         if kind == PIXEL:
-            _observe_pixels(pixels, states, k, AR, At, R_cam, t_cam, fx, fy, centre_height,
-                            sigma_pixels, sigma_offset, lever_sway, lever_column, lever_frames,
-                            point, J, innovations[k], H[k], R[k])
+            if lever_column >= 0:
+                lever_arm.walking_frame_into(states[k], covariances[k], W)
+            _observe_pixels(pixels, states[k], AR, At, R_cam, t_cam, fx, fy, centre_height,
+                            sigma_pixels, sigma_offset, lever_sway, lever_column, W, point, J,
+                            innovations[k], H[k], R[k])
             continue
         for j in range(n):
             back_project_into(normal_inverse, At, pixels[j, 0], pixels[j, 1], depth, point)
@@ -206,14 +208,14 @@ def _observe(pixels, heights, scores, states, covariances, AR, At, normal_invers
 
 
 @njit(cache=True, error_model="numpy")
-def _observe_pixels(pixels, states, k, AR, At, R_cam, t_cam, fx, fy, centre_height,
-                    sigma_pixels, sigma_offset, lever_sway, lever_column, lever_frames, point, J,
-                    innovations, H, R):  # pragma: no cover  (compiled by numba)
-    """State k's pixel observations of every box (_observe), into innovations, H and R."""
-    bx, by, spread = states[k, 0], states[k, 2], sigma_offset
+def _observe_pixels(pixels, state, AR, At, R_cam, t_cam, fx, fy, centre_height, sigma_pixels,
+                    sigma_offset, lever_sway, lever_column, W, point, J, innovations, H,
+                    R):  # pragma: no cover  (compiled by numba)
+    """One state's pixel observations of every box (_observe), into innovations, H and R; W:
+    its walking frame where `lever_column` >= 0."""
+    bx, by, spread = state[0], state[2], sigma_offset
     if lever_column >= 0:
-        W = lever_frames[k]
-        ahead, left = states[k, lever_column], states[k, lever_column + 1]
+        ahead, left = state[lever_column], state[lever_column + 1]
         bx += W[0, 0] * ahead + W[0, 1] * left
         by += W[1, 0] * ahead + W[1, 1] * left
         if np.any(W != 0.0):
@@ -254,6 +256,6 @@ def compile_kernels(x: np.ndarray, P: np.ndarray) -> None:
     camera.project(np.ones(3)), camera.projection_jacobian(np.ones(3))
     camera.back_project(np.ones(2), 1.0)
     one = np.ones(1)
-    for lever in ((-1, NO_LEVER_FRAMES), (2, np.zeros((1, 2, 2)))):
+    for lever_column in (-1, 2):
         _observe(np.ones((1, 2)), one, one, x[None, :], P[None], *camera.pinhole, 1.0,
-                 np.ones(2), PIXEL, *[1.0] * 9, *lever)
+                 np.ones(2), PIXEL, *[1.0] * 9, lever_column)

@@ -8,33 +8,36 @@ where W's columns are the unit walking direction v / |v| and its left normal (th
 measurement's Jacobian gets J W in those columns). Standing still, or with the walking direction
 poorly known, W = 0: the offset is left out and counted as spread (camera.sigma_tag_offset).
 """
-from typing import NamedTuple
-
 import numpy as np
-
+from numba import njit
 
 WALK = 1e-5  # m^2/s: random walk of the offset (a tag changing hands, a bag set down)
 WALKING_SPEED = 0.5  # m/s: slower than this the velocity's direction is no walking direction
 HEADING_SIGMA = 0.7  # rad: a walking direction known no better than this is not used
 
 
-class LeverArm(NamedTuple):
-    """The lever-arm states of a stack of filter states (rows): their first column, and each
-    state's W (n x 2 x 2), zero where it is not walking."""
+@njit(cache=True)
+def walking_frame_into(state, covariance, W):  # pragma: no cover  (compiled by numba)
+    """W (2 x 2: columns ahead and left) of a state (x, vx, y, vy, ...) given its covariance,
+    written into `W`: zero where the speed is below WALKING_SPEED or its direction uncertain
+    by more than HEADING_SIGMA (the velocity's sigma across it, over the speed)."""
+    vx, vy = state[1], state[3]
+    speed = np.sqrt(vx * vx + vy * vy)
+    scale = speed if speed > 0.0 else 1.0
+    ahead_x, ahead_y = vx / scale, vy / scale
+    left_x, left_y = -ahead_y, ahead_x
+    across = (left_x * (covariance[1, 1] * left_x + covariance[1, 3] * left_y)
+              + left_y * (covariance[3, 1] * left_x + covariance[3, 3] * left_y))
+    if speed < WALKING_SPEED or np.sqrt(across) > HEADING_SIGMA * speed:
+        W[:, :] = 0.0
+    else:
+        W[0, 0], W[1, 0], W[0, 1], W[1, 1] = ahead_x, ahead_y, left_x, left_y
 
-    column: int
-    frames: np.ndarray
 
-    @classmethod
-    def of(cls, column: int, states: np.ndarray, covariances: np.ndarray) -> "LeverArm":
-        """W of each state (rows: x, vx, y, vy, ...) given its covariance: columns ahead and left,
-        zero where the speed is below WALKING_SPEED or its direction uncertain by more than
-        HEADING_SIGMA."""
-        velocity = states[:, [1, 3]]
-        speed = np.linalg.norm(velocity, axis=1)
-        ahead = velocity / np.where(speed > 0.0, speed, 1.0)[:, None]
-        left = np.column_stack([-ahead[:, 1], ahead[:, 0]])
-        frames = np.stack([ahead, left], axis=2)
-        across = np.einsum("ki,kij,kj->k", left, covariances[:, [1, 3]][:, :, [1, 3]], left)
-        frames[(speed < WALKING_SPEED) | (np.sqrt(across) > HEADING_SIGMA * speed)] = 0.0
-        return cls(column, frames)
+@njit(cache=True)
+def walking_frames(states: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """W (n x 2 x 2) of each of a stack of states and covariances (`walking_frame_into`)."""
+    frames = np.empty((states.shape[0], 2, 2))
+    for k in range(states.shape[0]):
+        walking_frame_into(states[k], covariances[k], frames[k])
+    return frames

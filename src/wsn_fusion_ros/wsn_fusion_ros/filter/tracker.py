@@ -21,7 +21,7 @@ from numba import njit
 
 from people_detector.detections import Box
 
-from . import camera_measurement, ekf, integrity, lever_arm, motion
+from . import camera_measurement, ekf, integrity, motion
 from .camera import CameraModel
 from .camera_check import POSE_CHECK_GATE, POSE_CHECK_NEAR, POSE_CHECK_SIZE, CameraPoseCheck
 from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObservation, FrameBoxes,
@@ -217,7 +217,7 @@ class TagTracker:
         feed_pose_check([self], views, frame_id)
         if self.camera_stopped(frame_id, views, 0):
             return None
-        view, _ = views.view(0)
+        view, twin = views.view(0)
         offered = np.ones((1, len(boxes)), dtype=bool)
         if binding is not None and (allowed := binding.allowed(tracks)) is not None:
             offered[0] = allowed
@@ -228,7 +228,7 @@ class TagTracker:
                 tracks, None if chosen is None else tracks.ids[chosen[1]],
                 0.0 if chosen is None else candidates.radio_distance(chosen[1])):
             return None
-        return None if chosen is None else self.apply_camera(view, chosen[1], chosen[0])
+        return None if chosen is None else self.apply_camera(view, chosen[1], chosen[0], twin)
 
     def binding(self, frame_id: str, tracks: FrameTracks | None) -> TrackBinding | None:
         """The tag's image-track binding for a camera (None without tracks or when disabled)."""
@@ -304,10 +304,11 @@ class TagTracker:
             self.stamp = twin.prior.stamp
         return True
 
-    def apply_camera(self, view: CameraView, index: int, distance_squared: float
-                     ) -> Estimate | None:
+    def apply_camera(self, view: CameraView, index: int, distance_squared: float,
+                     twin: CameraView | None = None) -> Estimate | None:
         """Gate and fuse box `index` of a camera frame seen in `view` (sequential mode): the
-        filter takes on the view's prediction and updates it."""
+        filter takes on the view's prediction and updates it (checked against the radio twin's
+        prediction in its `twin` view, or made again without one)."""
         observation = view.seen.observation(index)
         gate = self.camera_gate(observation.dof)
         if gate > 0.0 and not distance_squared <= gate:  # ekf.passes_gate, on one distance
@@ -321,14 +322,17 @@ class TagTracker:
             self.x, self.P = ekf.update(self.x, self.P, observation.innovation, observation.H,
                                         observation.R)
         self.counts["camera_updates"] += 1
-        return self._keep_integrity(self._estimate(observation))
+        return self._keep_integrity(self._estimate(observation),
+                                    None if twin is None else twin.prior)
 
-    def _keep_integrity(self, estimate: Estimate | None) -> Estimate | None:
-        """After an update: a fused position inconsistent with the radio twin's is replaced by
-        the twin's state, and the camera is ignored for `integrity_holdoff` seconds."""
+    def _keep_integrity(self, estimate: Estimate | None, twin: Estimate | None = None
+                        ) -> Estimate | None:
+        """After an update: a fused position inconsistent with the radio twin's (its prediction
+        to this filter's stamp: `twin`, or made here) is replaced by the twin's state, and the
+        camera is ignored for `integrity_holdoff` seconds."""
         if estimate is None or self.radio is None or not self.radio.initialised:
             return estimate
-        twin = self.radio.predicted(self.stamp)
+        twin = twin or self.radio.predicted(self.stamp)
         if integrity.twin_distance_squared(self.x, twin.x, twin.P) <= self.config.integrity_chi2:
             return estimate
         self.counts["integrity_resets"] += 1
@@ -598,10 +602,8 @@ def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id
     def observed(filters: list[TagTracker], lever_column: int | None
                  ) -> tuple[FrameObservations, Priors]:
         priors = _predicted_together(filters, stamp)
-        lever = None if lever_column is None else lever_arm.LeverArm.of(
-            lever_column, priors.states, priors.covariances)
         return observe_frame(frame, priors.states, priors.covariances, camera, settings, height,
-                             frame_id, lever), priors
+                             frame_id, lever_column), priors
 
     fused, priors = observed(list(trackers), first.errors.lever)
     guarded = [k for k, t in enumerate(trackers) if t.radio is not None and t.radio.initialised]
