@@ -57,8 +57,9 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
                                                  first.camera_gate(views.fused.dof))
     cost = np.where(inside, candidates.distances, OUTSIDE_GATE)
     pairs = {int(r): int(c) for r, c in zip(*linear_sum_assignment(cost)) if inside[r, c]}
-    taken = np.zeros(len(boxes), dtype=bool)
-    taken[list(pairs.values())] = True
+    spare = inside.copy()  # the rivals no tag took, per tag
+    spare[:, list(pairs.values())] = False
+    rivalled = spare.any(axis=1)
     updates = []
     for row, (tag, tracker) in enumerate(active):
         column, binding = pairs.get(row), bindings[row]
@@ -66,10 +67,11 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
             tracker.counts["rejected_detections.unassigned"] += 1
             if binding is None:
                 continue
-        else:
-            spare = np.flatnonzero(inside[row] & ~taken)  # rivals no tag took
-            if integrity.ambiguous_rivals(views.fused.seen(row), column, cost[row, column], spare,
-                                          cost[row, spare], tracker.config.camera.ambiguity_chi2):
+        elif rivalled[row]:
+            rivals = np.flatnonzero(spare[row])
+            if integrity.ambiguous_rivals(views.fused.seen(row), column, cost[row, column],
+                                          rivals, cost[row, rivals],
+                                          tracker.config.camera.ambiguity_chi2):
                 tracker.counts["rejected_detections.ambiguous"] += 1
                 column = None
         if binding is not None and not binding.observe(

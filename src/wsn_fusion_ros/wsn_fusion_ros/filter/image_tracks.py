@@ -74,10 +74,18 @@ class FrameTracks:
     def successors(self, track: int) -> frozenset[int]:
         """The tracks started this frame where `track` ended, when as many boxes came out of
         that meeting as tracks went in: nobody was hidden or merged, only which box is whose is
-        unsure. Empty when `track` did not end so, or a box was lost."""
-        new = self.started_where(track)
-        went_in = set().union(*(self.met[t] for t in new))
-        return frozenset(new) if len(new) >= len(went_in) else frozenset()
+        unsure. Empty when `track` did not end so, or a box was lost. Once per track and frame
+        (every tag that saw it asks)."""
+        known = self._successors
+        if track not in known:
+            new = self.started_where(track)
+            went_in = set().union(*(self.met[t] for t in new))
+            known[track] = frozenset(new) if len(new) >= len(went_in) else frozenset()
+        return known[track]
+
+    @cached_property
+    def _successors(self) -> dict[int, frozenset[int]]:
+        return {}
 
 
 @dataclass
