@@ -404,7 +404,8 @@ class Registrar:
             self._forget_path()
         if self._first is None:
             self._first = stamp
-        inside = None if point is None else _inside_any(*point, *cfg.packed_interior)
+        inside = None if point is None else _inside_any(float(point[0]), float(point[1]),
+                                                         *cfg.packed_interior)
         dt = 0.0
         if self._last is not None:
             dt = max(stamp - self._last[0], 0.0)
@@ -417,9 +418,9 @@ class Registrar:
         cap = cfg.max_log_odds
         p = min(max(probability, 1e-300), 1.0)
         log_odds = cap if p >= 1.0 else max(-cap, min(cap, math.log(p) - math.log1p(-p)))
-        rates = {INSIDE: log_odds - cfg.enter_log_odds, OUTSIDE: cfg.leave_log_odds - log_odds}
         target = None
-        for side, rate in rates.items():
+        for side, rate in ((INSIDE, log_odds - cfg.enter_log_odds),
+                           (OUTSIDE, cfg.leave_log_odds - log_odds)):
             if not self._may_go(side):
                 continue
             before = self._evidence[side]
