@@ -51,7 +51,7 @@ from wsn_fusion_ros.sim.tram import AISLE_X, DOOR_WIDTH, DOORS_Y
 
 TAGS, RATE, FPS, CYCLE_S = 150, 10.0, 10.0, 40.0
 WARM_UP_TICKS = 40  # 4 s: the in-process timing leaves out the tags' start (multilateration)
-CORE_REPEATS = 3  # in-process timings, the best of which is reported
+CORE_REPEATS = 5  # in-process timings, the best of which is reported (they vary 1.3x run to run)
 SETTLE_S, END_MARGIN_S = 4.0, 3.0  # s: crossings scored from the start + SETTLE_S to the end - END_MARGIN_S
 CAMERAS = ("camera", "door_1", "door_2", "door_3")  # the front camera and three door cameras
 BODY_HEIGHT, IMAGE = 1.75, (640, 480)
