@@ -145,6 +145,18 @@ def test_implausible_boxes_are_refused_with_reason():
 
 
 @pytest.mark.parametrize("measurement", ["paper", "image_plane", "pixel"])
+def test_a_tag_in_the_camera_plane_is_behind_it_and_raises_nothing(measurement):
+    """The compiled projection divides by the depth: at depth 0 it gives inf, as numpy does, and
+    the box is refused, instead of raising ZeroDivisionError (numba's default) in a node."""
+    camera = aligned()
+    in_plane = np.array([3.0, 0.0, -1.0, 0.0])  # y of the camera, tag and camera at 1.4 m
+    _, lam = camera.project([3.0, -1.0, 1.4])
+    assert lam == 0.0 and np.all(np.isinf(camera.project([3.0, -1.0, 1.4])[0]))
+    box = _box_at(camera, [1.0, 8.0, 1.0])
+    assert observe_box(box, in_plane, camera, _config(measurement), 1.4) == "behind_camera"
+
+
+@pytest.mark.parametrize("measurement", ["paper", "image_plane", "pixel"])
 def test_a_frame_seen_by_several_tags_at_once_is_each_box_seen_by_each_tag(measurement):
     """observe_frame (every tag x every box in array operations) against the one-point camera
     calls, box by box and tag by tag: the batching mixes up no tag and no box."""
