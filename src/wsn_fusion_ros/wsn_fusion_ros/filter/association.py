@@ -45,8 +45,10 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     bindings = [tracker.binding(frame_id, tracks) for tracker in filters]
     feed_pose_check(filters, views, frame_id)
     offered = np.ones((len(filters), len(boxes)), dtype=bool)
+    check = first.camera_checks.get(frame_id)  # shared by the tags
+    may_stop = check is not None and not check.in_use
     for row, tracker in enumerate(filters):
-        if tracker.camera_stopped(frame_id, views, row):
+        if may_stop and tracker.camera_stopped(frame_id, views, row):
             offered[row] = False  # the camera's pose check stopped it: outside every gate
         elif bindings[row] is not None and (allowed := bindings[row].allowed(tracks)) is not None:
             offered[row] = allowed

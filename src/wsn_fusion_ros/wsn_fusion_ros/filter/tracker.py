@@ -585,9 +585,10 @@ def frame_candidates(trackers: Sequence[TagTracker], views: FrameViews, offered:
     usable, radio, refused = _usable_boxes(fused.problems, fused.distances, offered, *twin_seen,
                                            views.twin_rows, gates, dof)
     if refused.any():
-        for row, problem in zip(*np.nonzero(refused)):
-            reason = "radio_disagrees" if problem == USABLE else PROBLEMS[problem]
-            trackers[row].counts[f"rejected_detections.{reason}"] += int(refused[row, problem])
+        rows, problems = np.nonzero(refused)
+        for row, problem, count in zip(rows.tolist(), problems.tolist(),
+                                       refused[rows, problems].tolist()):
+            trackers[row].counts[REFUSED_KEYS[problem]] += count
     return FrameCandidates(usable, fused.distances, radio)
 
 
@@ -671,6 +672,8 @@ def _predicted_together(filters: Sequence[TagTracker], stamp: float) -> Priors:
 NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0)))
 NO_TWIN_ROWS = (np.zeros((0, 0), dtype=np.int64), np.zeros((0, 0)))  # _usable_boxes, no twins
 PROBLEM_COUNT = len(PROBLEMS)
+REFUSED_KEYS = [f"rejected_detections.{'radio_disagrees' if k == USABLE else problem}"
+                for k, problem in enumerate(PROBLEMS)]  # the count of each _usable_boxes refusal
 
 
 @njit(cache=True)
