@@ -91,6 +91,15 @@ def test_the_check_is_silent_and_changes_nothing_on_a_camera_where_the_params_sa
     assert [e.x.tolist() for e in checked["fused"]] == [e.x.tolist() for e in unchecked["fused"]]
 
 
+def test_the_offset_counted_in_r_costs_nearly_nothing_on_a_camera_where_the_params_say():
+    """camera.pose_check_offset_share 0.5: the offset counted in R (a few pixels here) moves the
+    track little."""
+    shared, truth, *_ = run_turned(None, pose_check_offset_share=0.5)
+    unshared, *_ = run_turned(None)
+    with_share, without = (metrics(s["fused"], truth)["rmse_2d"] for s in (shared, unshared))
+    assert with_share != without and abs(with_share / without - 1.0) < 0.01
+
+
 @pytest.mark.parametrize("axis", ["x", "y"])  # tilted down; panned sideways
 def test_a_camera_turned_3_degrees_mid_bag_is_flagged_within_10_s(axis, monkeypatch):
     flagged = []
@@ -108,6 +117,21 @@ def test_a_camera_turned_3_degrees_mid_bag_is_flagged_within_10_s(axis, monkeypa
     if axis == "x":  # tilted; a pan costs more than the check can save in 7 s (docs/calibration.md)
         assert rmse_after(series["fused"], truth, middle) <= 1.05 * rmse_after(
             series["wsn"], truth, middle)
+
+
+def test_the_offset_counted_in_r_keeps_a_panned_camera_from_leading_the_track():
+    """Until the check stops a panned camera (4.9 s after the turn) the fused track follows it:
+    1.37x WSN-only. With camera.pose_check_offset_share 0.5 each box's R holds 0.5 o o^T of the
+    camera's mean offset o from the radio, and the track stays within 1.05x."""
+    for share, bound in ((0.0, lambda fused, wsn: fused > 1.2 * wsn),
+                         (0.5, lambda fused, wsn: fused <= 1.05 * wsn)):
+        series, truth, middle, _ = run_turned("y", pose_check_offset_share=share)
+        assert bound(rmse_after(series["fused"], truth, middle),
+                     rmse_after(series["wsn"], truth, middle))
+    check = CameraPoseCheck(5.0, 9.2, 2.0)
+    for k in range(10):
+        check.observe(0.1 * k, np.array([20.0, -5.0]), np.array([2.0, -0.5]))
+    np.testing.assert_allclose(check.offset_covariance, [[400.0, -100.0], [-100.0, 25.0]])
 
 
 def test_the_node_reports_a_stopped_camera_as_a_warning():

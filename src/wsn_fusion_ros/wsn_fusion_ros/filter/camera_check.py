@@ -12,7 +12,11 @@ mean would be by chance: T = n |mean|^2 with n the independent innovations in th
 radio's errors last about CORRELATION_S, so one per CORRELATION_S of the time the innovations
 span, at most window / CORRELATION_S), chi-square with 2 degrees of freedom. A camera whose T
 exceeds `chi2` is suspect until T falls below half of `chi2`; `stop_after` seconds suspect, it is
-not used until then.
+not used until then. With `camera.pose_check_offset_share` > 0 the fused filters count that share
+of the mean raw offset o as an error of unknown sign in every box, before that and below the
+threshold too: R + share o o^T. A camera where the params say has o of a few pixels and loses
+little; a turned one, o of tens of pixels, stops pulling the fused track with it long before the
+test can tell (a 3 degree pan on hallway_tilted: flagged after 2.9 s).
 """
 from __future__ import annotations
 
@@ -68,6 +72,12 @@ class CameraPoseCheck:
             self.state, self.suspect_since = SUSPECT, stamp
         if self.state == SUSPECT and stamp - self.suspect_since >= self.stop_after:
             self.state, self.stopped_at = STOPPED, stamp
+
+    @property
+    def offset_covariance(self) -> np.ndarray:
+        """o o^T (pixels^2) of the mean raw offset o: what a box of this camera may be off by
+        beyond its noise, sign unknown (camera.pose_check_offset_share of it joins R)."""
+        return np.outer(self.offset_px, self.offset_px)
 
     @property
     def in_use(self) -> bool:
