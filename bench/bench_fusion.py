@@ -92,9 +92,9 @@ def main() -> None:
         "Range update: one sequential range update (Jacobian, innovation, scalar Joseph update) "
         "against FilterPy's ExtendedKalmanFilter with the same Jacobian and h functions, best of "
         f"{REPEATS} × {NUMBER} calls. Real-time factor: the bag's duration over the best of "
-        f"{FILTER_REPEATS} wall times of the fused and WSN-only filters (`run_fusion`) over the decoded "
-        "bag (bags/ from `make bags`), per mode; decoding and the whole `evaluate` command are "
-        "timed apart.",
+        f"{FILTER_REPEATS} wall times of the fused and WSN-only filters (`run_fusion`) over the "
+        "decoded bag (bags/ from `make bags`), per mode; decoding and the whole `evaluate` command "
+        "are timed apart.",
         "",
         "| measure | value | target |",
         "|---|---|---|",

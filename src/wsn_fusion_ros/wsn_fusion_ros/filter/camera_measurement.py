@@ -25,7 +25,6 @@ from .camera import CameraModel, back_project_into, jacobian_into, project_point
 from ..params import CameraConfig
 
 
-
 class CameraObservation(NamedTuple):
     """Innovation y (at the predicted state), Jacobian H (m x n) and noise R (m x m) of one box."""
 
@@ -253,7 +252,8 @@ def compile_kernels(x: np.ndarray, P: np.ndarray) -> None:
     """Have numba compile (or load) the camera kernels with the types the filters use, for a
     state x and covariance P (tracker.compile_kernels)."""
     camera = CameraModel.from_pose(np.eye(3), np.zeros(5), np.ones(3), (0.0, 0.0, 0.0, 1.0))
-    camera.project(np.ones(3)), camera.projection_jacobian(np.ones(3))
+    camera.project(np.ones(3))
+    camera.projection_jacobian(np.ones(3))
     camera.back_project(np.ones(2), 1.0)
     one = np.ones(1)
     for lever_column in (-1, 2):

@@ -315,9 +315,9 @@ class TagTracker:
             self.counts["rejected_detections.gated"] += 1
             return None
         self.x, self.P, self.stamp = view.prior.x, view.prior.P, view.prior.stamp
-        check = self.camera_checks.get(observation.camera_frame)
         share = self.config.camera.pose_check_offset_share
-        if check is not None and share > 0.0:  # a camera off the radio by o: trust it less
+        check = self.camera_checks.get(observation.camera_frame) if share > 0.0 else None
+        if check is not None:  # a camera off the radio by o: trust it less
             observation = observation._replace(R=observation.R + share * check.offset_covariance)
         if observation.dof == 1:
             self.x, self.P = ekf.update_scalar(self.x, self.P, float(observation.innovation[0]),
