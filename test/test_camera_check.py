@@ -82,20 +82,22 @@ def rmse_after(estimates, truth, start):
 
 @pytest.fixture(scope="module")
 def clean():
-    return run_turned(None), run_turned(None, pose_check_chi2=0.0)
+    return (run_turned(None, pose_check_offset_share=0.0),
+            run_turned(None, pose_check_chi2=0.0))
 
 
 def test_the_check_is_silent_and_changes_nothing_on_a_camera_where_the_params_say(clean):
+    """Its verdict alone (no share of the offset in R, the next test's)."""
     (checked, truth, _, counts), (unchecked, *_) = clean
     assert counts["rejected_detections.camera_pose_suspect"] == 0
     assert [e.x.tolist() for e in checked["fused"]] == [e.x.tolist() for e in unchecked["fused"]]
 
 
 def test_the_offset_counted_in_r_costs_nearly_nothing_on_a_camera_where_the_params_say():
-    """camera.pose_check_offset_share 0.5: the offset counted in R (a few pixels here) moves the
-    track little."""
-    shared, truth, *_ = run_turned(None, pose_check_offset_share=0.5)
-    unshared, *_ = run_turned(None)
+    """camera.pose_check_offset_share 0.5 (the default): the offset counted in R (a few pixels
+    here) moves the track little against none counted."""
+    shared, truth, *_ = run_turned(None)
+    unshared, *_ = run_turned(None, pose_check_offset_share=0.0)
     with_share, without = (metrics(s["fused"], truth)["rmse_2d"] for s in (shared, unshared))
     assert with_share != without and abs(with_share / without - 1.0) < 0.01
 
@@ -114,15 +116,15 @@ def test_a_camera_turned_3_degrees_mid_bag_is_flagged_within_10_s(axis, monkeypa
     assert flagged and 0.0 < flagged[0] - middle < 10.0
     assert counts["rejected_detections.camera_pose_suspect"] > 0  # stopped
     assert counts["camera_pose_resets"] == 1  # and the filter undid what the camera had done
-    if axis == "x":  # tilted; a pan costs more than the check can save in 7 s (docs/calibration.md)
-        assert rmse_after(series["fused"], truth, middle) <= 1.05 * rmse_after(
-            series["wsn"], truth, middle)
+    assert rmse_after(series["fused"], truth, middle) <= 1.05 * rmse_after(
+        series["wsn"], truth, middle)
 
 
 def test_the_offset_counted_in_r_keeps_a_panned_camera_from_leading_the_track():
-    """Until the check stops a panned camera (4.9 s after the turn) the fused track follows it:
-    1.37x WSN-only. With camera.pose_check_offset_share 0.5 each box's R holds 0.5 o o^T of the
-    camera's mean offset o from the radio, and the track stays within 1.05x."""
+    """Without the offset counted (camera.pose_check_offset_share 0), until the check stops a
+    panned camera (4.9 s after the turn) the fused track follows it: 1.37x WSN-only. At the
+    default 0.5 each box's R holds 0.5 o o^T of the camera's mean offset o from the radio, and
+    the track stays within 1.05x."""
     for share, bound in ((0.0, lambda fused, wsn: fused > 1.2 * wsn),
                          (0.5, lambda fused, wsn: fused <= 1.05 * wsn)):
         series, truth, middle, _ = run_turned("y", pose_check_offset_share=share)

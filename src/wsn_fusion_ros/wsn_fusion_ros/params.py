@@ -238,7 +238,7 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("camera.pose_check_stop_after", float, 2.0, "with pose_check_chi2: a camera suspect "
               "this long is not used until its boxes agree with the radio again, s",
               _non_negative, unit="s"),
-    ParamSpec("camera.pose_check_offset_share", float, 0.0, "with pose_check_chi2: share of the "
+    ParamSpec("camera.pose_check_offset_share", float, 0.5, "with pose_check_chi2: share of the "
               "camera's mean offset from the radio (o, pixels, over pose_check_window) counted as "
               "an error of unknown sign in each box it gives: R + share o o^T (0: none)",
               _non_negative),
@@ -342,7 +342,7 @@ class CameraConfig:
     pose_check_chi2: float = 9.2
     pose_check_window: float = 5.0
     pose_check_stop_after: float = 2.0
-    pose_check_offset_share: float = 0.0
+    pose_check_offset_share: float = 0.5
 
 @dataclass(frozen=True)
 class RangeErrorConfig:
