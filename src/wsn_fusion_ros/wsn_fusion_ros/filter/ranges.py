@@ -45,6 +45,27 @@ def horizontal_gradients(position: Sequence[float], anchor_xyz: np.ndarray,
     return offset[:, :2] / np.maximum(np.linalg.norm(offset, axis=1), 1e-9)[:, None]
 
 
+@njit(cache=True)
+def link_floor(position: np.ndarray, anchors: np.ndarray, rows: np.ndarray, tag_height: float,
+               link_sigma: float) -> np.ndarray:  # pragma: no cover
+    """The covariance floor (2x2, m^2) of a fix at `position` (x, y) from the anchors of `rows`,
+    each link with an error of `link_sigma` of its own beside the bias all share: sigma^2
+    (G^T G)^-1 over the position block, G's rows [u_a, 1] with u_a the horizontal range gradient
+    (module ranges' horizontal_gradients); zero without a fix (under three links, or G^T G
+    singular)."""
+    information = np.zeros((3, 3))
+    gradient = np.ones(3)
+    for row in rows:
+        dx, dy = position[0] - anchors[row, 0], position[1] - anchors[row, 1]
+        dz = tag_height - anchors[row, 2]
+        distance = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
+        gradient[0], gradient[1] = dx / distance, dy / distance
+        information += np.outer(gradient, gradient)
+    if len(rows) < 3 or np.linalg.cond(information) > 1e12:
+        return np.zeros((2, 2))
+    return link_sigma**2 * np.linalg.inv(information)[:2, :2]
+
+
 def multilaterate(
     anchors: Sequence[np.ndarray], distances: Sequence[float], tag_height: float,
     outlier_threshold: float = np.inf,

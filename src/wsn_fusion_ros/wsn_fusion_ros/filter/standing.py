@@ -50,7 +50,7 @@ import numpy as np
 
 from . import motion
 from .range_errors import CorrelationLearner
-from .ranges import horizontal_gradients
+from .ranges import link_floor
 from .tracker import range_update
 
 if TYPE_CHECKING:
@@ -146,15 +146,10 @@ class StandingFit:
     def _refresh_floor(self, stamp: float, moving: TagTracker) -> None:
         """The covariance floor of the links heard in the last `min_s` (module docstring)."""
         self.floor_stamp = stamp
-        rows = [row for row, heard in self.heard.items() if stamp - heard <= self.min_s]
-        gradients = horizontal_gradients(motion.position(self.x), moving.anchor_rows[rows],
-                                         moving.config.tag_height)
-        G = np.column_stack([gradients, np.ones(len(rows))])
-        information = G.T @ G
-        if len(rows) < 3 or np.linalg.cond(information) > 1e12:  # no fix: no floor to give
-            self.floor = np.zeros((2, 2))
-            return
-        self.floor = self.link_sigma**2 * np.linalg.inv(information)[:2, :2]
+        rows = np.array([row for row, heard in self.heard.items() if stamp - heard <= self.min_s],
+                        dtype=np.int64)
+        self.floor = link_floor(motion.position(self.x), moving.anchor_rows, rows,
+                                moving.config.tag_height, self.link_sigma)
 
     def standing(self, stamp: float) -> bool:
         """Whether the fit has run `min_s` without an alarm by `stamp`."""
