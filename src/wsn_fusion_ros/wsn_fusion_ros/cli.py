@@ -8,6 +8,7 @@ from typing import Callable, Sequence
 import yaml
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
@@ -64,11 +65,22 @@ def params_file_problem(argv: Sequence[str]) -> str | None:
     return None
 
 
-def spin_until_stopped(node: Node) -> None:
+EVENTS_SPIN_S = 0.1  # s: the EventsExecutor returns to Python at least this often
+
+
+def spin_until_stopped(node: Node, events: bool = False) -> None:
     """Spin until Ctrl-C (SIGINT) or SIGTERM; rclpy 7.1 raises ExternalShutdownException too, and
-    rcl's error (RuntimeError) when the signal shut the context down while a wait set was made."""
+    rcl's error (RuntimeError) when the signal shut the context down while a wait set was made.
+    With `events`, on rclpy.experimental's EventsExecutor one callback at a time: its spin()
+    stays in C++ and never sees the signal."""
     try:
-        rclpy.spin(node)
+        if events:
+            executor = EventsExecutor()
+            executor.add_node(node)
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=EVENTS_SPIN_S)
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

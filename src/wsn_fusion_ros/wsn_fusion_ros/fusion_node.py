@@ -470,7 +470,7 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 2
     try:
-        spin_until_stopped(node)
+        spin_until_stopped(node, events=node.settings["executor"] == "events")
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
