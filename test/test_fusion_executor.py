@@ -1,6 +1,6 @@
-"""fusion_node's `executor` parameter: rclpy.experimental's EventsExecutor (the default) and rclpy's
-single-threaded one run the node alike, across processes: ranges in, poses out, timers on the
-sim clock (/clock), a clean exit on Ctrl-C and SIGTERM."""
+"""fusion_node's `executor` parameter: rclpy's single-threaded executor (the default) and
+rclpy.experimental's EventsExecutor run the node alike, across processes: ranges in, poses out,
+timers on the sim clock (/clock), a clean exit on Ctrl-C and SIGTERM."""
 import signal
 import time
 from pathlib import Path

@@ -301,8 +301,9 @@ NODE_SCHEMA: tuple[ParamSpec, ...] = (
               "in the published covariance, m", _positive, unit="m"),
     ParamSpec("publish_debug_image", bool, False, "fusion_node: overlay the projected predicted tag "
               "position on camera/image_raw as camera/debug_image (Fig. 4a)"),
-    ParamSpec("executor", str, "events", "fusion_node: rclpy executor, events (rclpy.experimental's "
-              "EventsExecutor, in C++: less CPU per message) or single_threaded (rclpy's default)",
+    ParamSpec("executor", str, "single_threaded", "fusion_node: rclpy executor, single_threaded "
+              "(rclpy's) or events (rclpy.experimental's EventsExecutor, in C++: less CPU per "
+              "message, but an overloaded node drops many more ranges as late)",
               _one_of(("events", "single_threaded"))),
 )
 # parameters whose names the user chooses (<...>); fusion_node takes them from the overrides
