@@ -21,7 +21,7 @@ from numba import njit
 
 from people_detector.detections import Box
 
-from . import camera_measurement, ekf, integrity, motion
+from . import camera_measurement, ekf, image_tracks, integrity, motion, registration
 from .camera import CameraModel
 from .camera_check import POSE_CHECK_GATE, POSE_CHECK_NEAR, POSE_CHECK_SIZE, CameraPoseCheck
 from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObservation, FrameBoxes,
@@ -799,6 +799,9 @@ def compile_kernels() -> None:
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
                    1.0, *NO_CAMERA_ROWS)
     camera_measurement.compile_kernels(x, P)
+    image_tracks.doubtful_links(np.zeros((1, 1)), np.zeros(1, dtype=np.int64),
+                                np.zeros(1, dtype=np.int64))
+    registration.compile_kernels()
     CorrelationLearner(1.0, 1.0, 1).learn(0, 0.0, 0.0, 1.0, np.ones(2), np.ones(2), 0, 1)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
     ekf.update(x, P, *camera_rows)
