@@ -58,6 +58,11 @@ class FrameTracks:
         return np.array(self.ids, dtype=np.int64)
 
     @cached_property
+    def id_set(self) -> frozenset[int]:
+        """`ids` as a set, once per frame (every tag asks)."""
+        return frozenset(self.ids)
+
+    @cached_property
     def _started_where(self) -> dict[int, list[int]]:
         """{ended track: the tracks started this frame where it ended}, once per frame (every
         tag asks)."""
@@ -78,13 +83,19 @@ class FrameTracks:
         (every tag that saw it asks)."""
         known = self._successors
         if track not in known:
-            new = self.started_where(track)
-            went_in = set().union(*(self.met[t] for t in new))
-            known[track] = frozenset(new) if len(new) >= len(went_in) else frozenset()
+            new = tuple(self.started_where(track))
+            if new not in self._went_in:  # the tracks of one meeting share their successors
+                self._went_in[new] = len(set().union(*(self.met[t] for t in new)))
+            known[track] = frozenset(new) if len(new) >= self._went_in[new] else frozenset()
         return known[track]
 
     @cached_property
     def _successors(self) -> dict[int, frozenset[int]]:
+        return {}
+
+    @cached_property
+    def _went_in(self) -> dict[tuple[int, ...], int]:
+        """{tracks started in a meeting: how many tracks went into it}, as successors asks."""
         return {}
 
 
@@ -289,14 +300,14 @@ class TrackBinding:
         fewer boxes came out than went in (the tag may be hidden behind that person) unless
         another such track is in view too."""
         if self._contested:
-            self._contested = {t for t in self._contested if t in tracks.live}
+            self._contested &= tracks.live
         own = self._last_chosen if self.track is None else self.track
         ended_here = tracks.started_where(own) if own is not None else []
         if ended_here and not tracks.successors(own):
             self._contested.update(ended_here)
         if self.track is not None and self.track in tracks.live:
             return tracks.id_array == self.track
-        in_view = self._contested.intersection(tracks.ids) if self._contested else ()
+        in_view = self._contested & tracks.id_set if self._contested else ()
         if len(in_view) != 1:
             return None
         allowed = tracks.id_array != next(iter(in_view))  # alone: not taken
