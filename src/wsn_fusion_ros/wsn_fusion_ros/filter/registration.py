@@ -255,7 +255,6 @@ def inside_probability(mean: Sequence[float], cov: np.ndarray,
                                float(cov[0][1]), float(cov[1][1]), *packed)
 
 
-
 def compile_kernels() -> None:
     """Have numba compile (or load from its cache) the registration's kernels with the types
     they are called with (tracker.compile_kernels calls this)."""
@@ -263,6 +262,7 @@ def compile_kernels() -> None:
     _inside_any(0.5, 0.5, *square)
     inside_probability(np.zeros(2), np.eye(2), square)
     point_in_polygon((0.5, 0.5), square.vertices)
+
 
 @intrinsic
 def _call_double(typingctx, address, h, a):  # pragma: no cover
