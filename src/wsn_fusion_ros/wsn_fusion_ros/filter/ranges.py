@@ -46,20 +46,18 @@ def horizontal_gradients(position: Sequence[float], anchor_xyz: np.ndarray,
 
 
 @njit(cache=True)
-def link_floor(position: np.ndarray, anchors: np.ndarray, rows: np.ndarray, tag_height: float,
+def link_floor(x: np.ndarray, anchors: np.ndarray, rows: np.ndarray, tag_height: float,
                link_sigma: float) -> np.ndarray:  # pragma: no cover
-    """The covariance floor (2x2, m^2) of a fix at `position` (x, y) from the anchors of `rows`,
-    each link with an error of `link_sigma` of its own beside the bias all share: sigma^2
-    (G^T G)^-1 over the position block, G's rows [u_a, 1] with u_a the horizontal range gradient
-    (module ranges' horizontal_gradients); zero without a fix (under three links, or G^T G
-    singular)."""
+    """The covariance floor (2x2, m^2) of a fix at state `x`'s position from the anchors of
+    `rows`, each link with an error of `link_sigma` of its own beside the bias all share:
+    sigma^2 (G^T G)^-1 over the position block, G's rows [u_a, 1] with u_a the horizontal range
+    gradient (range_jacobian's position columns); zero without a fix (under three links, or
+    G^T G singular)."""
     information = np.zeros((3, 3))
     gradient = np.ones(3)
     for row in rows:
-        dx, dy = position[0] - anchors[row, 0], position[1] - anchors[row, 1]
-        dz = tag_height - anchors[row, 2]
-        distance = max(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
-        gradient[0], gradient[1] = dx / distance, dy / distance
+        H = range_jacobian(x, anchors[row], tag_height)
+        gradient[0], gradient[1] = H[0], H[2]
         information += np.outer(gradient, gradient)
     if len(rows) < 3 or np.linalg.cond(information) > 1e12:
         return np.zeros((2, 2))

@@ -148,8 +148,8 @@ class StandingFit:
         self.floor_stamp = stamp
         rows = np.array([row for row, heard in self.heard.items() if stamp - heard <= self.min_s],
                         dtype=np.int64)
-        self.floor = link_floor(motion.position(self.x), moving.anchor_rows, rows,
-                                moving.config.tag_height, self.link_sigma)
+        self.floor = link_floor(self.x, moving.anchor_rows, rows, moving.config.tag_height,
+                                self.link_sigma)
 
     def standing(self, stamp: float) -> bool:
         """Whether the fit has run `min_s` without an alarm by `stamp`."""

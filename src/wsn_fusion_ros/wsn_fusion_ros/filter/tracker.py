@@ -795,7 +795,7 @@ def compile_kernels() -> None:
                 np.ones(motion.STATE_DIM), 1.0, 1.0, 1.0, 0.0, 0.0)
     range_update(x, P, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, np.ones(motion.STATE_DIM),
                  1.0, 1.0, 1.0, 0.0, 0.0)  # the standing fit's (module standing)
-    link_floor(motion.position(x), anchor[None, :], np.zeros(1, dtype=np.int64), 1.0, 0.1)
+    link_floor(x, anchor[None, :], np.zeros(1, dtype=np.int64), 1.0, 0.1)
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
                    1.0, *NO_CAMERA_ROWS)
     camera_measurement.compile_kernels(x, P)
