@@ -462,14 +462,18 @@ def test_crowd_bag_at_default_association_settings_is_no_worse_than_radio(tmp_pa
 
 def test_no_box_is_taken_once_the_tags_ranges_have_stopped():
     """A person who has left the radio's reach: the twin's covariance grows without ranges, so
-    its gate would let far boxes pass; after integrity_radio_silence s none is used."""
-    config, twin, fused = twins(integrity_radio_silence=1.0)
+    its gate would let far boxes pass; after integrity_radio_silence s (default 3) none is used,
+    while a gap of 2 s (real UWB ranges have gaps up to 1.5 s) keeps the camera."""
+    config, twin, fused = twins()
+    assert config.integrity_radio_silence == 3.0
     camera = fused.cameras["camera_optical"]
-    assert fused.add_detections(10.5, [person_box(camera, 2.0, 5.0)], "camera_optical")
-    assert fused.add_detections(11.5, [person_box(camera, 2.0, 5.0)], "camera_optical") is None
+    assert fused.add_detections(12.0, [person_box(camera, 2.0, 5.0)], "camera_optical")
+    assert fused.add_detections(13.5, [person_box(camera, 2.0, 5.0)], "camera_optical") is None
     assert fused.counts["rejected_detections.radio_silent"] == 1
-    _, _, unguarded = twins()  # the default: 0, never refused
-    assert unguarded.add_detections(11.5, [person_box(camera, 2.0, 5.0)], "camera_optical")
+    _, _, shorter = twins(integrity_radio_silence=1.0)
+    assert shorter.add_detections(11.5, [person_box(camera, 2.0, 5.0)], "camera_optical") is None
+    _, _, unguarded = twins(integrity_radio_silence=0.0)  # never refused
+    assert unguarded.add_detections(13.5, [person_box(camera, 2.0, 5.0)], "camera_optical")
 
 
 def test_image_tracks_are_kept_only_for_binding():

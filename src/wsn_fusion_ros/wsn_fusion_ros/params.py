@@ -130,9 +130,10 @@ SCHEMA: tuple[ParamSpec, ...] = (
               "guards)", _non_negative),
     ParamSpec("integrity_holdoff", float, 2.0, "seconds the camera is ignored after the fused "
               "filter was reset to its radio-only twin", _non_negative, unit="s"),
-    ParamSpec("integrity_radio_silence", float, 0.0, "seconds (stamp time) after a tag's last "
+    ParamSpec("integrity_radio_silence", float, 3.0, "seconds (stamp time) after a tag's last "
               "range from which its camera boxes are refused: with the radio-only twin silent "
-              "nothing vouches for a box (0: never refused)", _non_negative, unit="s"),
+              "nothing vouches for a box (0: never refused; the default is twice the longest gap "
+              "of real UWB ranges we have seen, 1.5 s)", _non_negative, unit="s"),
     ParamSpec("reset_after_rejections", int, 30, "consecutive gated ranges that re-start the filter "
               "by multilateration (0 never)", _non_negative, unit="ranges"),
     # range errors (module filter.range_errors; sequential mode): learned online per anchor
@@ -407,7 +408,7 @@ class FusionConfig:
     integrity_chi2: float = 20.0
     integrity_holdoff: float = 2.0
     gate_camera_radio_chi2: float = 1.64
-    integrity_radio_silence: float = 0.0
+    integrity_radio_silence: float = 3.0
     cameras: tuple[CameraSpec, ...] = ()
     max_range_margin: float = 0.0
     range_limits: tuple[float, float] = (0.0, 0.0)
