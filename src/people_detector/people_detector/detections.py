@@ -45,7 +45,7 @@ class Box:
     @property
     def valid(self) -> bool:
         """A finite centre and score and a positive, finite width and height."""
-        return (all(math.isfinite(value) for value in (self.u, self.v, self.score))
+        return (math.isfinite(self.u) and math.isfinite(self.v) and math.isfinite(self.score)
                 and 0.0 < self.width < math.inf and 0.0 < self.height < math.inf)
 
 

@@ -28,8 +28,8 @@ def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.nd
     """Squared Mahalanobis distance (2 dof) of the fused position from the twin's, in the twin's
     position covariance: the twin's error spread is what the difference may show when the fused
     estimate is right (a conservative stand-in for the covariance of the difference)."""
-    dx, dy = fused_x[0] - twin_x[0], fused_x[2] - twin_x[2]
-    a, b, c = twin_P[0, 0], twin_P[0, 2], twin_P[2, 2]
+    dx, dy = fused_x.item(0) - twin_x.item(0), fused_x.item(2) - twin_x.item(2)  # floats:
+    a, b, c = twin_P.item(0, 0), twin_P.item(0, 2), twin_P.item(2, 2)  # numpy scalars are slower
     determinant = a * c - b * b
     if determinant <= 0.0:
         return 0.0

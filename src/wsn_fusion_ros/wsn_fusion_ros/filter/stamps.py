@@ -13,7 +13,6 @@ filters start again when the node's clock goes back.
 """
 from __future__ import annotations
 
-import statistics
 from collections import deque
 
 ACCEPTED, FUTURE, STALE, JUMPED = "accepted", "stamp_future", "stamp_stale", "source_jumped"
@@ -30,8 +29,11 @@ class SourceClock:
 
     @property
     def offset(self) -> float:
-        """Median of `now - stamp` over the latest messages, accepted or not."""
-        return statistics.median(self.offsets)
+        """Median of `now - stamp` over the latest messages, accepted or not (as
+        statistics.median has it, without its overhead: it is asked for every message)."""
+        ordered = sorted(self.offsets)
+        middle = len(ordered) // 2
+        return ordered[middle] if len(ordered) % 2 else (ordered[middle - 1] + ordered[middle]) / 2
 
 
 class StampPolicy:
@@ -47,7 +49,9 @@ class StampPolicy:
         """ACCEPTED, FUTURE or STALE for a message stamped `stamp` arriving at `now` (node clock,
         s), or JUMPED when it is consistent with a source clock that has stepped (then accepted
         by the caller after its reset)."""
-        clock = self.sources.setdefault(source, SourceClock(self.window))
+        clock = self.sources.get(source)
+        if clock is None:
+            clock = self.sources[source] = SourceClock(self.window)
         clock.offsets.append(now - stamp)
         if len(clock.offsets) < SETTLE_MESSAGES and clock.settled is None:
             return UNSETTLED
