@@ -28,8 +28,9 @@ def twin_distance_squared(fused_x: np.ndarray, twin_x: np.ndarray, twin_P: np.nd
     """Squared Mahalanobis distance (2 dof) of the fused position from the twin's, in the twin's
     position covariance: the twin's error spread is what the difference may show when the fused
     estimate is right (a conservative stand-in for the covariance of the difference)."""
-    dx, dy = fused_x.item(0) - twin_x.item(0), fused_x.item(2) - twin_x.item(2)  # floats:
-    a, b, c = twin_P.item(0, 0), twin_P.item(0, 2), twin_P.item(2, 2)  # numpy scalars are slower
+    # Python floats: arithmetic on numpy scalars costs twice as much
+    dx, dy = fused_x.item(0) - twin_x.item(0), fused_x.item(2) - twin_x.item(2)
+    a, b, c = twin_P.item(0, 0), twin_P.item(0, 2), twin_P.item(2, 2)
     determinant = a * c - b * b
     if determinant <= 0.0:
         return 0.0
