@@ -368,8 +368,8 @@ def refine_pose(K: np.ndarray, sightings: Sequence[Sighting], world_from_optical
         if sum(k is not None for k in chosen) < MIN_USED:
             break
         residuals, sparsity, _ = problem.residuals(chosen)
-        params = least_squares(residuals, params, jac_sparsity=sparsity, loss="soft_l1",
-                               f_scale=ROBUST_SCALE, x_scale="jac").x
+        params = least_squares(residuals, params, jac_sparsity=sparsity, bounds=_free(params),
+                               loss="soft_l1", f_scale=ROBUST_SCALE, x_scale="jac").x
     return _fit(problem, params, problem.associate(params))
 
 
@@ -380,7 +380,8 @@ def _fit(problem: Problem, params: np.ndarray, chosen: list[int | None]) -> Pose
     covariance, rmse = np.full((6, 6), np.inf), float("nan")
     if len(used) >= MIN_USED:
         residuals, sparsity, rows = problem.residuals(chosen)
-        fit = least_squares(residuals, params, jac_sparsity=sparsity, max_nfev=1)  # its Jacobian
+        fit = least_squares(residuals, params, jac_sparsity=sparsity, bounds=_free(params),
+                            max_nfev=1)  # its Jacobian
         white = residuals(params)
         boxes = white[:2 * len(rows)].reshape(-1, 2)
         radio = white[2 * len(rows):2 * len(rows) + 2 * len(problem.sightings)].reshape(-1, 2)
@@ -394,6 +395,12 @@ def _fit(problem: Problem, params: np.ndarray, chosen: list[int | None]) -> Pose
     return PoseFit(params[:3].copy(), Rotation.from_rotvec(params[3:6]).as_quat(), covariance,
                    len(used), rmse, chosen,
                    params[LEVER_ARMS:problem.globals].reshape(-1, 2).copy())
+
+
+def _free(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """No bounds, as arrays: given as scalars, scipy's finite differences expand them to the
+    parameters' size with np.resize at every Jacobian (16 % of a tram_stop calibration)."""
+    return np.full(len(params), -np.inf), np.full(len(params), np.inf)
 
 
 def _marginal(jacobian, globals_: int) -> np.ndarray | None:
