@@ -583,9 +583,7 @@ def frame_candidates(trackers: Sequence[TagTracker], views: FrameViews, offered:
     reason."""
     fused, dof = views.fused, views.fused.dof
     config = trackers[0].config
-    gate_of = {g: ekf.gate_for_dof(g or config.gate_camera_chi2, dof)
-               for g in set(radio_gates_1dof)}  # a few distinct gates, many tags
-    gates = np.array([gate_of[g] for g in radio_gates_1dof])
+    gates = np.array([ekf.gate_for_dof(g or config.gate_camera_chi2, dof) for g in radio_gates_1dof])
     twins = views.twins
     twin_seen = (NO_TWIN_ROWS if twins is None else (twins.problems, twins.distances))
     usable, radio, refused = _usable_boxes(fused.problems, fused.distances, offered, *twin_seen,
