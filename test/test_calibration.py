@@ -60,7 +60,8 @@ def _walk_sightings(camera: CameraModel, rng: np.random.Generator, people: int =
                     radio_sigma: float = 0.0) -> list[Sighting]:
     """A tag walking a figure of eight in front of the camera (as many left turns as right ones:
     a loop alone cannot tell the tag's side offset from the camera's distance), at 10 Hz,
-    among other people's boxes."""
+    among other people's boxes (the tag's person one image track, each other box a track of
+    its own)."""
     model = BoxModel(1.75, 4.0, 0.15)
     sightings = []
     for k in range(200):
@@ -78,8 +79,9 @@ def _walk_sightings(camera: CameraModel, rng: np.random.Generator, people: int =
         order = rng.permutation(people)
         radio = tag + np.array([*rng.normal(0.0, radio_sigma, 2), 0.0])
         covariance = np.diag([radio_sigma**2 + 1e-4, radio_sigma**2 + 1e-4, 0.0])
+        image_tracks = np.array([1, *(1000 * (k + 1) + np.arange(people - 1))])
         sightings.append(Sighting(t, "tag_1", radio, covariance, walking, pixels[order],
-                                  heights[order]))
+                                  heights[order], image_tracks[order]))
     return sightings
 
 
@@ -99,6 +101,32 @@ def test_ransac_and_refinement_recover_the_pose_among_other_people():
     z = np.concatenate([fit.position - position, (Rotation.from_quat(fit.orientation)
                                                   * Rotation.from_quat(orientation).inv()).as_rotvec()])
     assert z @ np.linalg.solve(fit.covariance, z) < 30.0  # 6 dof: the covariance is honest
+
+
+def test_a_neighbour_seen_where_the_tag_is_hidden_is_not_taken_for_the_tag():
+    """Every third frame the tag's person is hidden and only a neighbour 1 m to their side is
+    seen: each of those boxes is within the radio's gate (0.3 m noise), but the neighbour's
+    image track stays that far from the tag all along, so none is taken."""
+    position = np.array([1.0, -2.0, 3.0])
+    orientation = look_at_orientation(position, (2.0, 8.0, 0.0))
+    camera = CameraModel.from_pose(K, np.zeros(5), position, orientation)
+    sightings = _walk_sightings(camera, np.random.default_rng(7), people=1, radio_sigma=0.3)
+    hidden = set(range(0, len(sightings), 3))
+    neighbour = np.array([1.0, 0.0, 0.0])
+    for k in hidden:
+        s = sightings[k]
+        feet, _ = camera.project((s.ground + neighbour)[None])
+        head, _ = camera.project((s.ground + neighbour + [0.0, 0.0, 1.75])[None])
+        sightings[k] = s._replace(pixels=0.5 * (feet + head), heights=feet[:, 1] - head[:, 1],
+                                  image_tracks=np.array([2]))
+    problem_fit = refine_pose(K, sightings, camera.world_from_optical, position,
+                              BoxModel(1.75, 1.0, 0.07))
+    taken = [k for k, box in enumerate(problem_fit.chosen) if box is not None]
+    assert hidden.isdisjoint(taken) and len(taken) > 0.9 * (len(sightings) - len(hidden))
+    distance, angle = pose_difference(problem_fit.position, problem_fit.orientation, position,
+                                      orientation)
+    assert distance < 3.0 * np.linalg.norm(problem_fit.sigma_position)
+    assert angle < 3.0 * np.linalg.norm(problem_fit.sigma_angles_deg)
 
 
 def test_radio_noise_is_carried_into_the_pose_covariance():
@@ -130,10 +158,10 @@ def test_calibrate_camera_finds_the_crowd_camera_among_twelve_people(tmp_path):
     distance, angle = pose_difference(fragment["camera.position"], fragment["camera.orientation"],
                                       truth["camera.position"], truth["camera.orientation"])
     assert report["against_params"]["position_m"] == pytest.approx(distance, abs=1e-3)
-    assert distance < 0.5 and angle < 2.0  # measured 0.33 m, 1.4 deg (docs/calibration.md)
+    assert distance < 0.5 and angle < 2.0  # measured 0.31 m, 1.3 deg (docs/calibration.md)
     assert distance < 3.0 * np.linalg.norm(report["sigma_position_m"])
     assert angle < 3.0 * np.linalg.norm(report["sigma_angles_deg"])
-    assert report["inliers"] >= 300 and report["reprojection_rmse_px"] < 8.0
+    assert report["inliers"] >= 250 and report["reprojection_rmse_px"] < 8.0
     assert (tmp_path / "pose_camera.png").stat().st_size > 10_000
     site = yaml.safe_load((BAGS / "crowd.yaml").read_text())
     site["fusion_node"]["ros__parameters"]["camera"].update(

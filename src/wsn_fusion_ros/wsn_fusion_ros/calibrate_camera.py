@@ -21,6 +21,7 @@ from .calibration.camera_pose import (BoxModel, PoseFit, Sighting, in_view, rans
                                       refine_pose, track_in_image)
 from .evaluation import BagData, check_ranges, load_bag, run_fusion
 from .filter.camera import CameraModel
+from .filter.image_tracks import BoxTracker
 from .filter.motion import position, position_covariance
 from .filter.smoother import rts_smooth
 from .filter.lever_arm import walking_frames
@@ -93,13 +94,23 @@ def sightings_of(camera_frame: str, data: BagData, tracks: dict[str, list[Estima
                  lens: CameraModel, settings: CameraConfig) -> list[Sighting]:
     """One Sighting per (frame of the camera with a usable box, tag with a track then). The
     tag's spread around its carrier's body: lever_arm_sway while walking (the arm itself is
-    fitted), sigma_tag_offset standing (the arm's direction is unknown)."""
-    frames = [(stamp, [b for b in boxes if b.score >= settings.min_score and b.height > 0])
-              for stamp, boxes, frame_id, _ in data.frames if frame_id == camera_frame]
-    frames = [(stamp, boxes) for stamp, boxes in frames if boxes]
+    fitted), sigma_tag_offset standing (the arm's direction is unknown). Each box carries its
+    image track, the camera's boxes linked frame to frame as fusion_node links them (with their
+    appearance descriptors where the bag has them)."""
+    frames = []
+    linker = BoxTracker(settings.track_max_gap)
+    for stamp, boxes, frame_id, appearance in data.frames:
+        if frame_id != camera_frame:
+            continue
+        keep = np.array([b.score >= settings.min_score and b.height > 0 for b in boxes], dtype=bool)
+        kept = [b for b, ok in zip(boxes, keep) if ok]
+        if kept:
+            looks = appearance[keep] if appearance is not None and len(appearance) == len(boxes) \
+                else None
+            frames.append((stamp, kept, np.array(linker.update(stamp, kept, looks).ids)))
     if not frames:
         return []
-    stamps = np.array([stamp for stamp, _ in frames])
+    stamps = np.array([stamp for stamp, _, _ in frames])
     bias = np.asarray(settings.box_centre_bias, dtype=float)
     sightings = []
     for tag, estimates in tracks.items():
@@ -109,7 +120,7 @@ def sightings_of(camera_frame: str, data: BagData, tracks: dict[str, list[Estima
         known = ~np.isnan(states[:, 0])
         walking = np.zeros((len(stamps), 2, 2))
         walking[known] = walking_frames(states[known], covariances[known])
-        for (stamp, boxes), x, P, W in zip(frames, states, covariances, walking):
+        for (stamp, boxes, image_tracks), x, P, W in zip(frames, states, covariances, walking):
             if np.isnan(x[0]):
                 continue
             spread = settings.lever_arm_sway if W.any() else settings.sigma_tag_offset
@@ -118,7 +129,7 @@ def sightings_of(camera_frame: str, data: BagData, tracks: dict[str, list[Estima
             heights = np.array([b.height for b in boxes], dtype=float)
             centres = np.array([(b.u, b.v) for b in boxes], dtype=float) - heights[:, None] * bias
             sightings.append(Sighting(stamp, tag, np.array([*position(x), 0.0]), covariance, W,
-                                      lens.undistort(centres), heights))
+                                      lens.undistort(centres), heights, image_tracks))
     return sightings
 
 

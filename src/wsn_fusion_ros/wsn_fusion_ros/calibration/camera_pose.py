@@ -10,8 +10,10 @@ unknown. The pose is found in two steps:
 2. `refine_pose`: a bundle adjustment of the box centres (Eq. 14; the midpoint of the projected
    head and feet) over the pose, each tag's lever arm (prior `lever_arm_prior`) and, per
    sighting, the radio's error (prior: its covariance), the boxes of each frame assigned to its
-   tags anew at each pass. The pose's covariance is the Gauss-Newton one with the radio errors
-   eliminated (Schur complement), inflated by the residuals' correlation in time.
+   tags anew at each pass, by how near each box's image track (module filter.image_tracks)
+   stays to the tag; from the third pass on, a track that strays is not the tag's. The pose's
+   covariance is the Gauss-Newton one with the radio errors eliminated (Schur complement),
+   inflated by the residuals' correlation in time.
 """
 from __future__ import annotations
 
@@ -35,8 +37,11 @@ RIGID_DRAWS = 20  # triples drawn per hypothesis kept: most are no rigid motion
 RIGID_TOLERANCE, RIGID_SLACK_M = 0.2, 0.8
 HEIGHT_GATE = 0.4  # |log(box height / the height a person at the depth would have)| that agrees
 INLIER_CHI2 = 11.8  # 2 dof, 99.7 %: a box this close (whitened) is the tag's
+TRACK_PRIOR_FRAMES = 3.0  # a track's cost starts as this many sightings at half INLIER_CHI2
+TRACK_GATE = 3.0  # a track whose cost is beyond this is someone else's (2 dof: 2 on average)
 OUTSIDE = 1e12  # assignment cost of a pair beyond the gate
 REFINE_PASSES = 4
+LOOSE_PASSES = 2  # the first passes take any box near the tag: the first pose is rough
 MIN_USED = 6  # sightings below which the pose is not fitted
 ROBUST_SCALE = 2.0  # whitened residual beyond which soft-L1 turns linear
 
@@ -51,6 +56,7 @@ class Sighting(NamedTuple):
     walking_frame: np.ndarray  # (2, 2) columns ahead and left (filter.lever_arm), 0 standing
     pixels: np.ndarray  # (k, 2) undistorted box centres, pixels
     heights: np.ndarray  # (k,) box heights, pixels
+    image_tracks: np.ndarray  # (k,) each box's image track id (filter.image_tracks)
 
 
 @dataclass(frozen=True)
@@ -297,23 +303,41 @@ class Problem:
         J_feet, J_head = camera.projection_jacobian(ground), camera.projection_jacobian(head)
         return 0.5 * (feet_px + head_px), np.minimum(feet_z, head_z), 0.5 * (J_feet + J_head)
 
-    def associate(self, params: np.ndarray) -> list[int | None]:
+    def associate(self, params: np.ndarray, track_gate: float) -> list[int | None]:
         """Per sighting the box that is the tag's, or None: in each frame the assignment of
-        boxes to the tags seen then of least total squared distance (whitened by
-        S = J P J^T + sigma_px^2 I), a box to one tag at most, no pair beyond INLIER_CHI2."""
+        boxes to the tags seen then of least total track cost (`track_costs`), a box to one tag
+        at most, no pair whose own squared distance (whitened by S = J P J^T + sigma_px^2 I) is
+        beyond INLIER_CHI2 or whose track's cost is beyond `track_gate`."""
         predicted, depth, J = self.predict(params, radio_error=False)
         S = J @ self.covariances @ np.swapaxes(J, 1, 2) + self.model.sigma_pixels**2 * np.eye(2)
         whiteners = np.linalg.inv(np.linalg.cholesky(S))
+        chi2 = [np.sum(((s.pixels - predicted[i]) @ whiteners[i].T)**2, axis=1) if depth[i] > 0
+                else np.full(len(s.pixels), np.inf) for i, s in enumerate(self.sightings)]
+        track_cost = self.track_costs(chi2)
         chosen: list[int | None] = [None] * len(self.sightings)
         for rows in self.frames:
-            cost = np.array([np.sum(((self.sightings[i].pixels - predicted[i]) @ whiteners[i].T)**2,
-                                    axis=1) if depth[i] > 0 else
-                             np.full(len(self.sightings[i].pixels), np.inf) for i in rows])
-            cost = np.where(cost < INLIER_CHI2, cost, OUTSIDE)
+            cost = np.array([np.where((chi2[i] < INLIER_CHI2) & (track_cost[i] < track_gate),
+                                      track_cost[i], OUTSIDE) for i in rows])
             for r, k in zip(*linear_sum_assignment(cost)):
                 if cost[r, k] < OUTSIDE:
                     chosen[rows[r]] = int(k)
         return chosen
+
+    def track_costs(self, chi2: list[np.ndarray]) -> list[np.ndarray]:
+        """Per sighting and box (`chi2`: the boxes' whitened squared distances from the tag's
+        projection): the mean of that distance, capped at INLIER_CHI2, over every sighting of
+        the tag with a box of the same image track, shrunk towards half the cap by
+        TRACK_PRIOR_FRAMES. The tag's own person is near all along; a neighbour who passes close
+        now and then, or a box merged over the two, is not."""
+        keys = [[(s.track, int(t)) for t in s.image_tracks] for s in self.sightings]
+        totals: dict[tuple, list[float]] = {}
+        for key_row, cost_row in zip(keys, chi2):
+            for key, value in zip(key_row, np.minimum(cost_row, INLIER_CHI2)):
+                total = totals.setdefault(key, [TRACK_PRIOR_FRAMES * INLIER_CHI2 / 2,
+                                                TRACK_PRIOR_FRAMES])
+                total[0] += value
+                total[1] += 1
+        return [np.array([totals[key][0] / totals[key][1] for key in key_row]) for key_row in keys]
 
     def residuals(self, chosen: list[int | None]):
         """The residual function of the chosen boxes (whitened by the box noise), the radio
@@ -363,14 +387,14 @@ def refine_pose(K: np.ndarray, sightings: Sequence[Sighting], world_from_optical
     """Least-squares pose from a first one (see the module docstring)."""
     problem = Problem(K, sightings, model)
     params = problem.initial(world_from_optical, origin)
-    for _ in range(REFINE_PASSES):
-        chosen = problem.associate(params)
+    for refine_pass in range(REFINE_PASSES):
+        chosen = problem.associate(params, np.inf if refine_pass < LOOSE_PASSES else TRACK_GATE)
         if sum(k is not None for k in chosen) < MIN_USED:
             break
         residuals, sparsity, _ = problem.residuals(chosen)
         params = least_squares(residuals, params, jac_sparsity=sparsity, bounds=_free(params),
                                loss="soft_l1", f_scale=ROBUST_SCALE, x_scale="jac").x
-    return _fit(problem, params, problem.associate(params))
+    return _fit(problem, params, problem.associate(params, TRACK_GATE))
 
 
 def _fit(problem: Problem, params: np.ndarray, chosen: list[int | None]) -> PoseFit:
