@@ -329,15 +329,14 @@ class Problem:
         the tag with a box of the same image track, shrunk towards half the cap by
         TRACK_PRIOR_FRAMES. The tag's own person is near all along; a neighbour who passes close
         now and then, or a box merged over the two, is not."""
-        keys = [[(s.track, int(t)) for t in s.image_tracks] for s in self.sightings]
-        totals: dict[tuple, list[float]] = {}
-        for key_row, cost_row in zip(keys, chi2):
-            for key, value in zip(key_row, np.minimum(cost_row, INLIER_CHI2)):
-                total = totals.setdefault(key, [TRACK_PRIOR_FRAMES * INLIER_CHI2 / 2,
-                                                TRACK_PRIOR_FRAMES])
-                total[0] += value
-                total[1] += 1
-        return [np.array([totals[key][0] / totals[key][1] for key in key_row]) for key_row in keys]
+        sizes = [len(s.image_tracks) for s in self.sightings]
+        pairs = np.column_stack([np.repeat(self.tag_index, sizes),
+                                 np.concatenate([s.image_tracks for s in self.sightings])])
+        _, track_of = np.unique(pairs, axis=0, return_inverse=True)
+        capped = np.minimum(np.concatenate(chi2), INLIER_CHI2)
+        totals = np.bincount(track_of, capped) + TRACK_PRIOR_FRAMES * INLIER_CHI2 / 2
+        counts = np.bincount(track_of) + TRACK_PRIOR_FRAMES
+        return np.split((totals / counts)[track_of], np.cumsum(sizes)[:-1])
 
     def residuals(self, chosen: list[int | None]):
         """The residual function of the chosen boxes (whitened by the box noise), the radio
