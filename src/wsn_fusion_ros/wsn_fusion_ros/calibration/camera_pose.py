@@ -41,6 +41,7 @@ TRACK_PRIOR_FRAMES = 3.0  # a track's cost starts as this many sightings at half
 TRACK_GATE = 3.0  # a track whose cost is beyond this is someone else's (2 dof: 2 on average)
 OUTSIDE = 1e12  # assignment cost of a pair beyond the gate
 REFINE_PASSES = 4
+PASS_EVALUATIONS = 200  # a fit converges in 20 (hallway, crowd); boxes that fit no pose take 1000s
 LOOSE_PASSES = 2  # the first passes take any box near the tag: the first pose is rough
 MIN_USED = 6  # sightings below which the pose is not fitted
 ROBUST_SCALE = 2.0  # whitened residual beyond which soft-L1 turns linear
@@ -392,7 +393,8 @@ def refine_pose(K: np.ndarray, sightings: Sequence[Sighting], world_from_optical
             break
         residuals, sparsity, _ = problem.residuals(chosen)
         params = least_squares(residuals, params, jac_sparsity=sparsity, bounds=_free(params),
-                               loss="soft_l1", f_scale=ROBUST_SCALE, x_scale="jac").x
+                               loss="soft_l1", f_scale=ROBUST_SCALE, x_scale="jac",
+                               max_nfev=PASS_EVALUATIONS).x
     return _fit(problem, params, problem.associate(params, TRACK_GATE))
 
 
