@@ -119,14 +119,14 @@ def test_a_neighbour_seen_where_the_tag_is_hidden_is_not_taken_for_the_tag():
         head, _ = camera.project((s.ground + neighbour + [0.0, 0.0, 1.75])[None])
         sightings[k] = s._replace(pixels=0.5 * (feet + head), heights=feet[:, 1] - head[:, 1],
                                   image_tracks=np.array([2]))
-    problem_fit = refine_pose(K, sightings, camera.world_from_optical, position,
+    fit = refine_pose(K, sightings, camera.world_from_optical, position,
                               BoxModel(1.75, 1.0, 0.07))
-    taken = [k for k, box in enumerate(problem_fit.chosen) if box is not None]
+    taken = [k for k, box in enumerate(fit.chosen) if box is not None]
     assert hidden.isdisjoint(taken) and len(taken) > 0.9 * (len(sightings) - len(hidden))
-    distance, angle = pose_difference(problem_fit.position, problem_fit.orientation, position,
+    distance, angle = pose_difference(fit.position, fit.orientation, position,
                                       orientation)
-    assert distance < 3.0 * np.linalg.norm(problem_fit.sigma_position)
-    assert angle < 3.0 * np.linalg.norm(problem_fit.sigma_angles_deg)
+    assert distance < 3.0 * np.linalg.norm(fit.sigma_position)
+    assert angle < 3.0 * np.linalg.norm(fit.sigma_angles_deg)
 
 
 def test_radio_noise_is_carried_into_the_pose_covariance():
