@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from people_detector import detections
-from people_detector.descriptor import LENGTH, PARTS, similarity
+from people_detector.descriptor import LENGTH, PARTS, fits, similarity
 from people_detector.evaluation import appearance_pairs, roc_auc
 from wsn_fusion_ros.bag import bagio
 from wsn_fusion_ros.sim.appearance import AppearanceModel, descriptors
@@ -90,3 +90,13 @@ def test_a_stronger_drift_makes_a_person_harder_to_recognise_across_seconds(crow
                             AppearanceModel(drift_share=drift))
         aucs.append(roc_auc(*appearance_pairs(by_frame(run, looks), FPS, 3 * FPS, similarity)))
     assert aucs[0] > aucs[1] + 0.05
+
+
+def test_descriptors_fit_their_boxes_only_with_one_finite_row_each():
+    good = np.full((3, LENGTH), 0.1, dtype=np.float32)
+    assert fits(good, 3)
+    assert not fits(good, 2)  # a row per box
+    assert not fits(good[:, :-1], 3)  # another length
+    bad = good.copy()
+    bad[1, 4] = np.nan
+    assert not fits(bad, 3)

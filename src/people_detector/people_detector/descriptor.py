@@ -15,6 +15,11 @@ PART_LENGTH = HUE_BINS * SATURATION_BINS + VALUE_BINS
 LENGTH = PART_LENGTH * len(PARTS)
 
 
+def fits(descriptors: np.ndarray, boxes: int) -> bool:
+    """Whether descriptors (rows) can be those of `boxes` boxes: one finite LENGTH row each."""
+    return descriptors.shape == (boxes, LENGTH) and bool(np.all(np.isfinite(descriptors)))
+
+
 def similarity(a: np.ndarray, b: np.ndarray) -> float:
     """Mean Bhattacharyya coefficient of two descriptors' parts, in [0, 1]."""
     return float(np.dot(a, b)) / len(PARTS)

@@ -16,6 +16,8 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
+from people_detector.descriptor import fits
+
 from . import cli
 from .calibration.camera_pose import (BoxModel, PoseFit, Sighting, in_view, ransac_pose,
                                       refine_pose, track_in_image)
@@ -105,7 +107,7 @@ def sightings_of(camera_frame: str, data: BagData, tracks: dict[str, list[Estima
         keep = np.array([b.score >= settings.min_score and b.height > 0 for b in boxes], dtype=bool)
         kept = [b for b, ok in zip(boxes, keep) if ok]
         if kept:
-            looks = appearance[keep] if appearance is not None and len(appearance) == len(boxes) \
+            looks = appearance[keep] if appearance is not None and fits(appearance, len(boxes)) \
                 else None
             frames.append((stamp, kept, np.array(linker.update(stamp, kept, looks).ids)))
     if not frames:

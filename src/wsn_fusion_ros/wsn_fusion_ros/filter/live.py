@@ -30,7 +30,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from people_detector.descriptor import LENGTH
+from people_detector.descriptor import fits
 from people_detector.detections import Box
 
 from .association import assign_detections
@@ -137,7 +137,7 @@ class LiveFusion:
         if len(valid) < len(boxes):  # NaN would poison the image tracks and the gates
             self.counts["rejected_detections.invalid_box"] += len(boxes) - len(valid)
         if appearance is not None:
-            if appearance.shape != (len(boxes), LENGTH) or not np.all(np.isfinite(appearance)):
+            if not fits(appearance, len(boxes)):
                 self.counts["rejected_detections.invalid_appearance"] += 1
                 appearance = None
             else:
