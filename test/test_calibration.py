@@ -13,7 +13,7 @@ from filterpy.kalman import KalmanFilter, rts_smoother
 from scipy.spatial.transform import Rotation
 
 from wsn_fusion_ros.calibrate_camera import (CalibrationError, camera_settings, check_fit,
-                                             pose_difference)
+                                             fit_pose, pose_difference)
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.calibration.camera_pose import (BoxModel, PoseFit, Sighting, kabsch,
                                                     ransac_pose, refine_pose)
@@ -91,9 +91,11 @@ def test_ransac_and_refinement_recover_the_pose_among_other_people():
                                    look_at_orientation(position, (2.0, 8.0, 0.0)))
     sightings = _walk_sightings(camera, np.random.default_rng(4))
     gates = np.full(len(sightings), 30.0)
-    first = ransac_pose(K, sightings, 1.75, gates, np.random.default_rng(5))
-    assert first is not None and first[2] > 150
-    fit = refine_pose(K, sightings, first[0], first[1], BoxModel(1.75, 1.0, 0.07))
+    hypotheses = ransac_pose(K, sightings, 1.75, gates, np.random.default_rng(5))
+    first = hypotheses[0]
+    assert first.score > 150 and all(h.score <= first.score for h in hypotheses)
+    fit = refine_pose(K, sightings, first.world_from_optical, first.origin,
+                      BoxModel(1.75, 1.0, 0.07))
     assert fit.inliers >= 195
     orientation = look_at_orientation(position, (2.0, 8.0, 0.0))
     distance, angle = pose_difference(fit.position, fit.orientation, position, orientation)
@@ -127,6 +129,26 @@ def test_a_neighbour_seen_where_the_tag_is_hidden_is_not_taken_for_the_tag():
                                       orientation)
     assert distance < 3.0 * np.linalg.norm(fit.sigma_position)
     assert angle < 3.0 * np.linalg.norm(fit.sigma_angles_deg)
+
+
+def test_a_walk_that_two_poses_explain_alike_is_refused_not_guessed():
+    """Two tags, the second's walk the first's turned half round a point beside it, and each
+    frame's boxes those the camera sees of the first: the camera turned the same way round that
+    point would see the second's walk in the same boxes. Either pose fits every frame, so the
+    walk cannot tell which the camera has."""
+    position = np.array([1.0, -2.0, 3.0])
+    orientation = look_at_orientation(position, (2.0, 8.0, 0.0))
+    camera = CameraModel.from_pose(K, np.zeros(5), position, orientation)
+    walk = _walk_sightings(camera, np.random.default_rng(4), people=1)
+    turn, centre = np.diag([-1.0, -1.0, 1.0]), np.array([12.0, 8.0, 0.0])
+    turned = [s._replace(track="tag_2", ground=centre + turn @ (s.ground - centre),
+                         walking_frame=-s.walking_frame) for s in walk]
+    settings = camera_settings(load_params_file(BAGS / "crowd.yaml") | {"camera.sigma_pixels": 1.0})
+    lens = CameraModel.from_pose(K, np.zeros(5), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    fit, _ = fit_pose("camera_optical", lens, walk, settings)  # one tag: one pose
+    assert pose_difference(fit.position, fit.orientation, position, orientation)[0] < 0.05
+    with pytest.raises(CalibrationError, match="more than one pose"):
+        fit_pose("camera_optical", lens, walk + turned, settings)
 
 
 def test_radio_noise_is_carried_into_the_pose_covariance():

@@ -19,8 +19,8 @@ from scipy.spatial.transform import Rotation
 from people_detector.descriptor import fits
 
 from . import cli
-from .calibration.camera_pose import (BoxModel, PoseFit, Sighting, in_view, ransac_pose,
-                                      refine_pose, track_in_image)
+from .calibration.camera_pose import (BoxModel, Hypothesis, PoseFit, Sighting, in_view,
+                                      ransac_pose, refine_pose, track_in_image)
 from .evaluation import BagData, check_ranges, load_bag, run_fusion
 from .filter.camera import CameraModel
 from .filter.image_tracks import BoxTracker
@@ -41,6 +41,8 @@ MAX_SIGMA_ANGLE_DEG = 5.0  # degrees
 FIXED_LEVER_ARM_M = 1e-3  # m: the prior that holds a lever arm the params do not learn
 MAX_RMSE_SIGMAS = 1.5  # box residuals beyond 1.5 box noises: the pose does not explain them
 GATE_SIGMAS = 3.0  # RANSAC agreement gate, in standard deviations of the projected tag
+RIVAL_CHI2 = 20.1  # 6 dof, 99.7 %: two fits this far apart (by their covariances) are two poses
+RIVAL_SIGMAS = 3.0  # support counts closer than this many of their Poisson sigmas tie
 
 
 class CalibrationError(RuntimeError):
@@ -143,20 +145,63 @@ def calibrate(camera_frame: str, data: BagData, tracks: dict[str, list[Estimate]
         raise CalibrationError(f"{camera_frame}: no usable sensor_msgs/CameraInfo in the bag "
                                "(the intrinsics come from it)")
     lens = _lens(data, camera_frame)
-    sightings = sightings_of(camera_frame, data, tracks, lens, settings)
+    return fit_pose(camera_frame, lens, sightings_of(camera_frame, data, tracks, lens, settings),
+                    settings, seed)
+
+
+def fit_pose(camera_frame: str, lens: CameraModel, sightings: list[Sighting],
+             settings: CameraConfig, seed: int = 0) -> tuple[PoseFit, list[Sighting]]:
+    """The pose the sightings determine, and the sightings it puts in view: RANSAC's best
+    hypothesis refined and checked (check_fit). Its rivals (RANSAC's next distinct hypotheses)
+    are refined too; one that passes the checks with as many frames agreeing, or fewer by no
+    more than RIVAL_SIGMAS Poisson sigmas of the two counts, at a pose the two fits'
+    covariances cannot join (RIVAL_CHI2), means the walk fits more than one pose:
+    CalibrationError rather than RANSAC's pick. Many tags about, most out of view, let a
+    wrong pose find boxes for some of them (tram_stop seed 2: 33 m off, facing the wrong way,
+    RMSE 3.8 px, against 591 frames for the true one's basin)."""
     if len(sightings) < MIN_INLIERS:
         raise CalibrationError(f"{camera_frame}: {len(sightings)} frames with boxes while a tag "
                                f"is tracked; at least {MIN_INLIERS} are needed")
-    first = ransac_pose(lens.K, sightings, settings.person_height,
-                        _gates(lens, sightings, settings), np.random.default_rng(seed))
-    if first is None or first[2] < MIN_INLIERS:
+    hypotheses = ransac_pose(lens.K, sightings, settings.person_height,
+                             _gates(lens, sightings, settings), np.random.default_rng(seed))
+    if not hypotheses or hypotheses[0].score < MIN_INLIERS:
         raise CalibrationError(f"{camera_frame}: no pose agrees with {MIN_INLIERS} frames "
                                "(is the tag in this camera's view?)")
-    sightings = [sightings[i] for i in in_view(lens.K, first[0], first[1], sightings,
-                                                settings.person_height)]
-    fit = refine_pose(lens.K, sightings, first[0], first[1], box_model(settings))
+    fit, used = _refined(hypotheses[0], lens, sightings, settings)
     check_fit(camera_frame, fit, settings)
-    return fit, sightings
+    for rival in hypotheses[1:]:
+        other, _ = _refined(rival, lens, sightings, settings)
+        try:
+            check_fit(camera_frame, other, settings)
+        except CalibrationError:
+            continue
+        tie = fit.inliers - RIVAL_SIGMAS * math.sqrt(fit.inliers + other.inliers)
+        if other.inliers >= tie and _apart(fit, other) > RIVAL_CHI2:
+            raise CalibrationError(
+                f"{camera_frame}: the walk fits more than one pose (at {_at(fit)} and "
+                f"{_at(other)}, {fit.inliers} and {other.inliers} frames agreeing), and the "
+                "tags in view cannot tell which; walk one tag through the view alone")
+    return fit, used
+
+
+def _refined(hypothesis: Hypothesis, lens: CameraModel, sightings: list[Sighting],
+             settings: CameraConfig) -> tuple[PoseFit, list[Sighting]]:
+    """The pose refined from a first one over the sightings it puts in view, and those."""
+    R, origin = hypothesis.world_from_optical, hypothesis.origin
+    seen = [sightings[i] for i in in_view(lens.K, R, origin, sightings, settings.person_height)]
+    return refine_pose(lens.K, seen, R, origin, box_model(settings)), seen
+
+
+def _apart(a: PoseFit, b: PoseFit) -> float:
+    """Squared Mahalanobis distance between two fitted poses (position and rotation vector, by
+    the sum of their covariances)."""
+    turn = (Rotation.from_quat(a.orientation) * Rotation.from_quat(b.orientation).inv()).as_rotvec()
+    difference = np.concatenate([a.position - b.position, turn])
+    return float(difference @ np.linalg.solve(a.covariance + b.covariance, difference))
+
+
+def _at(fit: PoseFit) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in fit.position) + ") m"
 
 
 def _lens(data: BagData, camera_frame: str) -> CameraModel:

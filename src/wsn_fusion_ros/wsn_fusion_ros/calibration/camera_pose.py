@@ -5,8 +5,9 @@ covariance); the frame's boxes are candidates, and which of them (if any) is the
 unknown. The pose is found in two steps:
 1. `ransac_pose`: hypotheses from three sightings of one tag, each with one of its boxes, lifted
    to camera coordinates by the box height (a person of known height at depth Z is f H / Z
-   pixels tall) and aligned to the radio points (Kabsch); the hypothesis with the most support
-   (MSAC, a box backing one tag at most) wins. No initial guess, any number of people in view.
+   pixels tall) and aligned to the radio points (Kabsch); the hypotheses with the most support
+   (MSAC, a box backing one tag at most) are kept, the best and its best distinct rivals. No
+   initial guess, any number of people in view.
 2. `refine_pose`: a bundle adjustment of the box centres (Eq. 14; the midpoint of the projected
    head and feet) over the pose, each tag's lever arm (prior `lever_arm_prior`) and, per
    sighting, the radio's error (prior: its covariance), the boxes of each frame assigned to its
@@ -29,6 +30,8 @@ from ..filter.camera import CameraModel
 
 RANSAC_HYPOTHESES = 4000
 RANSAC_BATCH = 100
+RIVALS = 3  # distinct hypotheses kept beside the best (a walk may fit more than one pose)
+DISTINCT_M, DISTINCT_DEG = 1.0, 10.0  # hypotheses this far apart are distinct
 SCORED_SIGHTINGS = 2000  # a hypothesis is scored on at most this many sightings, drawn at random
 MIN_SAMPLE_SPREAD_S, MAX_SAMPLE_SPREAD_S = 1.0, 5.0  # s between a hypothesis' sightings
 TAG_KEY_S = 1e7  # s: apart on one axis, the sightings of two tags never mix
@@ -45,6 +48,14 @@ PASS_EVALUATIONS = 200  # a fit converges in 20 (hallway, crowd); boxes that fit
 LOOSE_PASSES = 2  # the first passes take any box near the tag: the first pose is rough
 MIN_USED = 6  # sightings below which the pose is not fitted
 ROBUST_SCALE = 2.0  # whitened residual beyond which soft-L1 turns linear
+
+
+class Hypothesis(NamedTuple):
+    """A first pose and the MSAC support of the sightings for it."""
+
+    world_from_optical: np.ndarray  # (3, 3)
+    origin: np.ndarray  # (3,) m
+    score: float
 
 
 class Sighting(NamedTuple):
@@ -130,15 +141,14 @@ def _project(K: np.ndarray, rotations: np.ndarray, origins: np.ndarray, points: 
 
 
 def ransac_pose(K: np.ndarray, sightings: Sequence[Sighting], person_height: float,
-                gate_pixels: np.ndarray, rng: np.random.Generator
-                ) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """The hypothesis (world_from_optical, origin, score) the sightings agree with best. Each
-    comes from three sightings of one tag a few seconds apart (a tag in view at one moment is
-    likely in view a little later), each with one of its boxes at random. A sighting agrees when
-    a box of the right size lies within its `gate_pixels` of the tag's projection, in front of
-    the camera, by 1 - (distance / gate)^2 (MSAC); a box agrees with one tag at most, so tags
-    that a wrong pose throws onto the same person do not add up. None when no tag has such
-    sightings."""
+                gate_pixels: np.ndarray, rng: np.random.Generator) -> list[Hypothesis]:
+    """The hypothesis the sightings agree with best, then up to RIVALS others, each distinct
+    (DISTINCT_M, DISTINCT_DEG) from those before it, by falling support. Each comes from three
+    sightings of one tag a few seconds apart (a tag in view at one moment is likely in view a
+    little later), each with one of its boxes at random. A sighting agrees when a box of the
+    right size lies within its `gate_pixels` of the tag's projection, in front of the camera, by
+    1 - (distance / gate)^2 (MSAC); a box agrees with one tag at most, so tags that a wrong pose
+    throws onto the same person do not add up. Empty when no tag has such sightings."""
     stamps = np.array([s.stamp for s in sightings])
     tags = np.unique([s.track for s in sightings], return_inverse=True)[1]
     lifted = [lift_boxes(K, s.pixels, s.heights, person_height) for s in sightings]
@@ -146,11 +156,11 @@ def ransac_pose(K: np.ndarray, sightings: Sequence[Sighting], person_height: flo
     scored = _scored_sightings(stamps, rng)
     candidates, heights = _padded([sightings[i] for i in scored])
     frame_of = np.unique(stamps[scored], return_inverse=True)[1]
-    best = None
+    kept: list[Hypothesis] = []
     for _ in range(RANSAC_HYPOTHESES // RANSAC_BATCH):
         picks = _local_triples(stamps, tags, RIGID_DRAWS * RANSAC_BATCH, rng)
         if picks is None:
-            return None
+            return []
         camera_points = np.array([[lifted[i][rng.integers(len(lifted[i]))] for i in row]
                                   for row in picks])
         rigid = _rigid(camera_points, points[picks])
@@ -160,10 +170,27 @@ def ransac_pose(K: np.ndarray, sightings: Sequence[Sighting], person_height: flo
         rotations, origins = kabsch(camera_points, points[picks])
         score = _support(K, rotations, origins, points[scored], candidates, heights,
                          gate_pixels[scored], frame_of, person_height)
-        k = int(np.argmax(score))
-        if best is None or score[k] > best[2]:
-            best = (rotations[k], origins[k], float(score[k]))
-    return best
+        kept = _distinct(kept + [Hypothesis(rotations[k], origins[k], float(score[k]))
+                                 for k in np.argsort(-score)[:RIVALS + 1]])
+    return kept
+
+
+def _distinct(hypotheses: list[Hypothesis]) -> list[Hypothesis]:
+    """The best hypothesis and, by falling score, each one distinct from all kept before it, up
+    to RIVALS of them."""
+    kept: list[Hypothesis] = []
+    for h in sorted(hypotheses, key=lambda h: -h.score):
+        if all(_distinct_poses(h, k) for k in kept):
+            kept.append(h)
+        if len(kept) > RIVALS:
+            break
+    return kept
+
+
+def _distinct_poses(a: Hypothesis, b: Hypothesis) -> bool:
+    turn = Rotation.from_matrix(a.world_from_optical.T @ b.world_from_optical).magnitude()
+    return bool(np.linalg.norm(a.origin - b.origin) > DISTINCT_M
+                or np.degrees(turn) > DISTINCT_DEG)
 
 
 def _rigid(camera_points: np.ndarray, world_points: np.ndarray) -> np.ndarray:
