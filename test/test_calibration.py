@@ -13,7 +13,7 @@ from filterpy.kalman import KalmanFilter, rts_smoother
 from scipy.spatial.transform import Rotation
 
 from wsn_fusion_ros.calibrate_camera import (CalibrationError, camera_settings, check_fit,
-                                             fit_pose, pose_difference)
+                                             fit_pose, pose_difference, run)
 from wsn_fusion_ros.evaluate import evaluate
 from wsn_fusion_ros.calibration.camera_pose import (BoxModel, PoseFit, Sighting, kabsch,
                                                     ransac_pose, refine_pose)
@@ -149,6 +149,36 @@ def test_a_walk_that_two_poses_explain_alike_is_refused_not_guessed():
     assert pose_difference(fit.position, fit.orientation, position, orientation)[0] < 0.05
     with pytest.raises(CalibrationError, match="more than one pose"):
         fit_pose("camera_optical", lens, walk + turned, settings)
+
+
+def test_a_given_start_is_refined_where_ransac_finds_nothing():
+    """The walk's frames stamped within 0.8 s: RANSAC draws sightings 1-5 s apart and has
+    none, but the refinement fits the boxes from a start 0.2 m and 1 degree off."""
+    position = np.array([1.0, -2.0, 3.0])
+    orientation = look_at_orientation(position, (2.0, 8.0, 0.0))
+    camera = CameraModel.from_pose(K, np.zeros(5), position, orientation)
+    walk = [s._replace(stamp=0.004 * k) for k, s in enumerate(
+        _walk_sightings(camera, np.random.default_rng(4), people=1, radio_sigma=0.3))]
+    settings = camera_settings(load_params_file(BAGS / "crowd.yaml") | {"camera.sigma_pixels": 1.0})
+    lens = CameraModel.from_pose(K, np.zeros(5), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    with pytest.raises(CalibrationError, match="no pose agrees"):
+        fit_pose("camera_optical", lens, walk, settings)
+    start = (position + [0.1, -0.1, 0.1],
+             (Rotation.from_euler("z", 1.0, degrees=True) * Rotation.from_quat(orientation)).as_quat())
+    fit, _ = fit_pose("camera_optical", lens, walk, settings, start=start)
+    distance, angle = pose_difference(fit.position, fit.orientation, position, orientation)
+    assert fit.inliers > 150
+    assert distance < 3.0 * np.linalg.norm(fit.sigma_position)
+    assert angle < 3.0 * np.linalg.norm(fit.sigma_angles_deg)
+
+
+def test_from_params_needs_a_pose_in_the_params(tmp_path):
+    site = yaml.safe_load((BAGS / "crowd.yaml").read_text())
+    camera = site["fusion_node"]["ros__parameters"]["camera"]
+    del camera["position"], camera["orientation"]
+    (tmp_path / "site.yaml").write_text(yaml.safe_dump(site))
+    with pytest.raises(CalibrationError, match="--from-params, but the params give camera no"):
+        run(BAGS / "crowd", tmp_path / "site.yaml", tmp_path / "pose.yaml", from_params=True)
 
 
 def test_radio_noise_is_carried_into_the_pose_covariance():

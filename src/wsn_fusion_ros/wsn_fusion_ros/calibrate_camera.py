@@ -19,8 +19,9 @@ from scipy.spatial.transform import Rotation
 from people_detector.descriptor import fits
 
 from . import cli
-from .calibration.camera_pose import (BoxModel, Hypothesis, PoseFit, Sighting, in_view,
-                                      ransac_pose, refine_pose, track_in_image)
+from .calibration.camera_pose import (DISTINCT_DEG, DISTINCT_M, BoxModel, Hypothesis, PoseFit,
+                                      Sighting, in_view, ransac_pose, refine_pose,
+                                      track_in_image)
 from .evaluation import BagData, check_ranges, load_bag, run_fusion
 from .filter.camera import CameraModel
 from .filter.image_tracks import BoxTracker
@@ -138,32 +139,40 @@ def sightings_of(camera_frame: str, data: BagData, tracks: dict[str, list[Estima
 
 
 def calibrate(camera_frame: str, data: BagData, tracks: dict[str, list[Estimate]],
-              settings: CameraConfig, seed: int = 0) -> tuple[PoseFit, list[Sighting]]:
-    """The pose of the camera whose detections carry `camera_frame`; CalibrationError when the
-    walk does not determine it."""
+              settings: CameraConfig, seed: int = 0, start: tuple | None = None
+              ) -> tuple[PoseFit, list[Sighting]]:
+    """The pose of the camera whose detections carry `camera_frame` (refined from `start`,
+    (position, quaternion x, y, z, w), where given); CalibrationError when the walk does not
+    determine it."""
     if camera_frame not in data.camera_infos:
         raise CalibrationError(f"{camera_frame}: no usable sensor_msgs/CameraInfo in the bag "
                                "(the intrinsics come from it)")
     lens = _lens(data, camera_frame)
     return fit_pose(camera_frame, lens, sightings_of(camera_frame, data, tracks, lens, settings),
-                    settings, seed)
+                    settings, seed, start)
 
 
 def fit_pose(camera_frame: str, lens: CameraModel, sightings: list[Sighting],
-             settings: CameraConfig, seed: int = 0) -> tuple[PoseFit, list[Sighting]]:
+             settings: CameraConfig, seed: int = 0, start: tuple | None = None
+             ) -> tuple[PoseFit, list[Sighting]]:
     """The pose the sightings determine, and the sightings it puts in view: RANSAC's best
-    hypothesis refined and checked (check_fit). Its rivals (RANSAC's next distinct hypotheses)
+    hypothesis (or the pose `start`, (position, quaternion x, y, z, w), where given: no search,
+    no rivals) refined and checked (check_fit). Its rivals (RANSAC's next distinct hypotheses)
     are refined too; one that passes the checks with as many frames agreeing, or fewer by no
     more than RIVAL_SIGMAS Poisson sigmas of the two counts, at a pose the two fits'
-    covariances cannot join (RIVAL_CHI2), means the walk fits more than one pose:
+    covariances cannot join (_two_poses), means the walk fits more than one pose:
     CalibrationError rather than RANSAC's pick. Many tags about, most out of view, let a
     wrong pose find boxes for some of them (tram_stop seed 2: 33 m off, facing the wrong way,
     RMSE 3.8 px, against 591 frames for the true one's basin)."""
     if len(sightings) < MIN_INLIERS:
         raise CalibrationError(f"{camera_frame}: {len(sightings)} frames with boxes while a tag "
                                f"is tracked; at least {MIN_INLIERS} are needed")
-    hypotheses = ransac_pose(lens.K, sightings, settings.person_height,
-                             _gates(lens, sightings, settings), np.random.default_rng(seed))
+    if start is not None:
+        hypotheses = [Hypothesis(Rotation.from_quat(start[1]).as_matrix(),
+                                 np.asarray(start[0], dtype=float), math.inf)]
+    else:
+        hypotheses = ransac_pose(lens.K, sightings, settings.person_height,
+                                 _gates(lens, sightings, settings), np.random.default_rng(seed))
     if not hypotheses or hypotheses[0].score < MIN_INLIERS:
         raise CalibrationError(f"{camera_frame}: no pose agrees with {MIN_INLIERS} frames "
                                "(is the tag in this camera's view?)")
@@ -176,7 +185,7 @@ def fit_pose(camera_frame: str, lens: CameraModel, sightings: list[Sighting],
         except CalibrationError:
             continue
         tie = fit.inliers - RIVAL_SIGMAS * math.sqrt(fit.inliers + other.inliers)
-        if other.inliers >= tie and _apart(fit, other) > RIVAL_CHI2:
+        if other.inliers >= tie and _two_poses(fit, other):
             raise CalibrationError(
                 f"{camera_frame}: the walk fits more than one pose (at {_at(fit)} and "
                 f"{_at(other)}, {fit.inliers} and {other.inliers} frames agreeing), and the "
@@ -192,12 +201,17 @@ def _refined(hypothesis: Hypothesis, lens: CameraModel, sightings: list[Sighting
     return refine_pose(lens.K, seen, R, origin, box_model(settings)), seen
 
 
-def _apart(a: PoseFit, b: PoseFit) -> float:
-    """Squared Mahalanobis distance between two fitted poses (position and rotation vector, by
-    the sum of their covariances)."""
+def _two_poses(a: PoseFit, b: PoseFit) -> bool:
+    """Whether two fits are different poses: as far apart as distinct hypotheses (DISTINCT_M,
+    DISTINCT_DEG; nearer, two refinements of one pose that settled on other boxes) and beyond
+    what their covariances join (RIVAL_CHI2 on the squared Mahalanobis distance of position and
+    rotation vector, by the sum of the covariances)."""
+    distance, angle = pose_difference(a.position, a.orientation, b.position, b.orientation)
     turn = (Rotation.from_quat(a.orientation) * Rotation.from_quat(b.orientation).inv()).as_rotvec()
     difference = np.concatenate([a.position - b.position, turn])
-    return float(difference @ np.linalg.solve(a.covariance + b.covariance, difference))
+    return ((distance > DISTINCT_M or angle > DISTINCT_DEG)
+            and float(difference @ np.linalg.solve(a.covariance + b.covariance, difference))
+            > RIVAL_CHI2)
 
 
 def _at(fit: PoseFit) -> str:
@@ -298,10 +312,11 @@ def pose_difference(position_a, orientation_a, position_b, orientation_b) -> tup
 
 
 def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
-        seed: int = 0) -> dict:
-    """Calibrate every camera of the bag (or the one whose frame id or name is `camera`); write
-    the params fragment to `output`, `<output stem>.json` and a plot per camera beside it.
-    Returns the JSON report; CalibrationError when no camera could be calibrated."""
+        seed: int = 0, from_params: bool = False) -> dict:
+    """Calibrate every camera of the bag (or the one whose frame id or name is `camera`), from
+    the pose the params file gives it with `from_params`; write the params fragment to
+    `output`, `<output stem>.json` and a plot per camera beside it. Returns the JSON report;
+    CalibrationError when no camera could be calibrated."""
     flat = load_params_file(params_file)
     config, settings = radio_config(flat), camera_settings(flat)
     data = load_bag(bag, config.tag_ids)
@@ -319,13 +334,18 @@ def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
     tracks = wsn_tracks(config, data)
     body, cameras, refused = {}, {}, {}
     for frame in frames:
+        given = params_pose(names[frame], flat)
         try:
-            fit, sightings = calibrate(frame, data, tracks, settings, seed)
+            if from_params and given is None:
+                raise CalibrationError(f"{frame}: --from-params, but the params give "
+                                       f"{names[frame]} no position and orientation")
+            fit, sightings = calibrate(frame, data, tracks, settings, seed,
+                                       given if from_params else None)
         except CalibrationError as error:
             refused[frame] = str(error)
             continue
         _merge(body, fragment(names[frame], frame, fit))
-        cameras[frame] = report(fit, sightings, params_pose(names[frame], flat)) | {
+        cameras[frame] = report(fit, sightings, given) | {
             "name": names[frame]}
         _plot(output.with_name(f"{output.stem}_{names[frame]}.png"), data, frame, fit, sightings,
               settings, f"{bag.name}: {names[frame]} ({frame})")
@@ -372,16 +392,20 @@ def main(argv: list[str] | None = None) -> int:
                         "and a plot of the projected track over the boxes per camera.")
     parser.add_argument("bag", type=Path, help="rosbag2 bag folder or file (MCAP or sqlite3)")
     parser.add_argument("--params-file", type=Path, required=True, help="fusion params YAML "
-                        "(anchors and tags; a camera's pose in it is ignored)")
+                        "(anchors and tags; a camera's pose in it is ignored but with --from-params)")
     parser.add_argument("--camera", help="only this camera (its name or optical frame id)")
     parser.add_argument("--output", type=Path, default=Path("camera_pose.yaml"),
                         help="params fragment to write (default camera_pose.yaml); the report "
                         "<stem>.json and plots <stem>_<camera>.png go beside it")
     parser.add_argument("--seed", type=int, default=0, help="seed of the RANSAC draws")
+    parser.add_argument("--from-params", action="store_true", help="refine the pose the params "
+                        "file gives each camera instead of searching for one (a camera mounted "
+                        "about where the plan says, or bumped since); the same checks apply")
     args = parser.parse_args(cli.strip_ros_args(sys.argv[1:] if argv is None else argv))
 
     def body() -> None:
-        result = run(args.bag, args.params_file, args.output, args.camera, args.seed)
+        result = run(args.bag, args.params_file, args.output, args.camera, args.seed,
+                     args.from_params)
         for frame, camera in result["cameras"].items():
             print(f"{camera['name']} ({frame}): position {camera['position']} orientation "
                   f"{camera['orientation']}; sigma {camera['sigma_position_m']} m "
