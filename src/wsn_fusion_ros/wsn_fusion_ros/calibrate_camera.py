@@ -392,7 +392,8 @@ def main(argv: list[str] | None = None) -> int:
                         "and a plot of the projected track over the boxes per camera.")
     parser.add_argument("bag", type=Path, help="rosbag2 bag folder or file (MCAP or sqlite3)")
     parser.add_argument("--params-file", type=Path, required=True, help="fusion params YAML "
-                        "(anchors and tags; a camera's pose in it is ignored but with --from-params)")
+                        "(anchors and tags; a camera's pose in it is ignored unless "
+                        "--from-params)")
     parser.add_argument("--camera", help="only this camera (its name or optical frame id)")
     parser.add_argument("--output", type=Path, default=Path("camera_pose.yaml"),
                         help="params fragment to write (default camera_pose.yaml); the report "
