@@ -13,10 +13,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from wsn_fusion_ros.calibrate_camera import (CalibrationError, calibrate, camera_name_of,
-                                             camera_settings, params_pose, radio_config, report,
-                                             wsn_tracks)
-from wsn_fusion_ros.evaluation import load_bag
+from wsn_fusion_ros.calibrate_camera import calibrate_bag, report
 from wsn_fusion_ros.params import load_params_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,22 +31,14 @@ def errors_in_sigmas(camera: dict, truth: tuple[list, list]) -> tuple[float, flo
 
 def rows(site: str, bag: Path, params: Path) -> list[str]:
     """One table row per camera of the bag: the pose's errors, or why it was refused."""
-    flat = load_params_file(params)
-    config, settings = radio_config(flat), camera_settings(flat)
-    data = load_bag(bag, config.tag_ids)
-    tracks = wsn_tracks(config, data)
+    _, _, outcomes = calibrate_bag(bag, load_params_file(params))
     lines = []
-    for frame in sorted({frame_id for _, _, frame_id, _ in data.frames}):
-        name = camera_name_of(frame, flat, data.detection_topics)
-        try:
-            fit, sightings = calibrate(frame, data, tracks, settings)
-        except CalibrationError as error:
-            lines.append(f"| {site} | {name} | refused: {str(error).split(': ', 1)[-1]} "
-                         "| | | | | |")
+    for name, given, fit, sightings, why in outcomes.values():
+        if fit is None:
+            lines.append(f"| {site} | {name} | refused: {why.split(': ', 1)[-1]} | | | | | |")
             continue
-        truth = params_pose(name, flat)
-        camera = report(fit, sightings, truth)
-        error, sigmas = camera["against_params"], errors_in_sigmas(camera, truth)
+        camera = report(fit, sightings, given)
+        error, sigmas = camera["against_params"], errors_in_sigmas(camera, given)
         lines.append(f"| {site} | {name} | pose | {error['position_m']:.2f} | "
                      f"{error['angle_deg']:.2f} | {sigmas[0]:.1f} / {sigmas[1]:.1f} | "
                      f"{camera['inliers']} | {camera['reprojection_rmse_px']:.1f} |")

@@ -11,6 +11,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import yaml
@@ -19,9 +20,8 @@ from scipy.spatial.transform import Rotation
 from people_detector.descriptor import fits
 
 from . import cli
-from .calibration.camera_pose import (DISTINCT_DEG, DISTINCT_M, BoxModel, Hypothesis, PoseFit,
-                                      Sighting, in_view, ransac_pose, refine_pose,
-                                      track_in_image)
+from .calibration.camera_pose import (BoxModel, Hypothesis, PoseFit, Sighting, distinct_poses,
+                                      in_view, ransac_pose, refine_pose, track_in_image)
 from .evaluation import BagData, check_ranges, load_bag, run_fusion
 from .filter.camera import CameraModel
 from .filter.image_tracks import BoxTracker
@@ -202,16 +202,16 @@ def _refined(hypothesis: Hypothesis, lens: CameraModel, sightings: list[Sighting
 
 
 def _two_poses(a: PoseFit, b: PoseFit) -> bool:
-    """Whether two fits are different poses: as far apart as distinct hypotheses (DISTINCT_M,
-    DISTINCT_DEG; nearer, two refinements of one pose that settled on other boxes) and beyond
-    what their covariances join (RIVAL_CHI2 on the squared Mahalanobis distance of position and
-    rotation vector, by the sum of the covariances)."""
-    distance, angle = pose_difference(a.position, a.orientation, b.position, b.orientation)
+    """Whether two fits are different poses: as far apart as distinct hypotheses
+    (camera_pose.distinct_poses; nearer, two refinements of one pose that settled on other
+    boxes) and beyond what their covariances join (RIVAL_CHI2 on the squared Mahalanobis
+    distance of position and rotation vector, by the sum of the covariances)."""
+    if not distinct_poses(*(Hypothesis(Rotation.from_quat(f.orientation).as_matrix(), f.position,
+                                       f.inliers) for f in (a, b))):
+        return False
     turn = (Rotation.from_quat(a.orientation) * Rotation.from_quat(b.orientation).inv()).as_rotvec()
     difference = np.concatenate([a.position - b.position, turn])
-    return ((distance > DISTINCT_M or angle > DISTINCT_DEG)
-            and float(difference @ np.linalg.solve(a.covariance + b.covariance, difference))
-            > RIVAL_CHI2)
+    return float(difference @ np.linalg.solve(a.covariance + b.covariance, difference)) > RIVAL_CHI2
 
 
 def _at(fit: PoseFit) -> str:
@@ -311,13 +311,22 @@ def pose_difference(position_a, orientation_a, position_b, orientation_b) -> tup
             float(np.degrees(rotation.magnitude())))
 
 
-def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
-        seed: int = 0, from_params: bool = False) -> dict:
+class Outcome(NamedTuple):
+    """One camera's calibration: its params name, the pose the params give it (None: none), and
+    the fit with its sightings, or why it was refused."""
+
+    name: str
+    given: tuple[list, list] | None
+    fit: PoseFit | None
+    sightings: list[Sighting]
+    refused: str = ""
+
+
+def calibrate_bag(bag: Path, flat: dict, camera: str | None = None, seed: int = 0,
+                  from_params: bool = False) -> tuple[BagData, CameraConfig, dict[str, Outcome]]:
     """Calibrate every camera of the bag (or the one whose frame id or name is `camera`), from
-    the pose the params file gives it with `from_params`; write the params fragment to
-    `output`, `<output stem>.json` and a plot per camera beside it. Returns the JSON report;
-    CalibrationError when no camera could be calibrated."""
-    flat = load_params_file(params_file)
+    the pose the params give it with `from_params`: the bag's data, the detector settings and
+    each camera frame's Outcome. CalibrationError when the bag has no such camera."""
     config, settings = radio_config(flat), camera_settings(flat)
     data = load_bag(bag, config.tag_ids)
     check_ranges(bag, config, data)
@@ -332,7 +341,7 @@ def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
         raise CalibrationError(f"{bag}: no detections "
                                "(sensor_msgs/PointCloud2 <camera>/detections)")
     tracks = wsn_tracks(config, data)
-    body, cameras, refused = {}, {}, {}
+    outcomes = {}
     for frame in frames:
         given = params_pose(names[frame], flat)
         try:
@@ -342,13 +351,28 @@ def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
             fit, sightings = calibrate(frame, data, tracks, settings, seed,
                                        given if from_params else None)
         except CalibrationError as error:
-            refused[frame] = str(error)
+            outcomes[frame] = Outcome(names[frame], given, None, [], str(error))
             continue
-        _merge(body, fragment(names[frame], frame, fit))
-        cameras[frame] = report(fit, sightings, given) | {
-            "name": names[frame]}
-        _plot(output.with_name(f"{output.stem}_{names[frame]}.png"), data, frame, fit, sightings,
-              settings, f"{bag.name}: {names[frame]} ({frame})")
+        outcomes[frame] = Outcome(names[frame], given, fit, sightings)
+    return data, settings, outcomes
+
+
+def run(bag: Path, params_file: Path, output: Path, camera: str | None = None,
+        seed: int = 0, from_params: bool = False) -> dict:
+    """calibrate_bag, then write the params fragment to `output`, `<output stem>.json` and a
+    plot per camera beside it. Returns the JSON report; CalibrationError when no camera could
+    be calibrated."""
+    data, settings, outcomes = calibrate_bag(bag, load_params_file(params_file), camera, seed,
+                                             from_params)
+    body, cameras, refused = {}, {}, {}
+    for frame, (name, given, fit, sightings, why) in outcomes.items():
+        if fit is None:
+            refused[frame] = why
+            continue
+        _merge(body, fragment(name, frame, fit))
+        cameras[frame] = report(fit, sightings, given) | {"name": name}
+        _plot(output.with_name(f"{output.stem}_{name}.png"), data, frame, fit, sightings,
+              settings, f"{bag.name}: {name} ({frame})")
     result = {"cameras": cameras, "refused": refused}
     if not cameras:
         raise CalibrationError("; ".join(refused.values()))

@@ -180,14 +180,15 @@ def _distinct(hypotheses: list[Hypothesis]) -> list[Hypothesis]:
     to RIVALS of them."""
     kept: list[Hypothesis] = []
     for h in sorted(hypotheses, key=lambda h: -h.score):
-        if all(_distinct_poses(h, k) for k in kept):
+        if all(distinct_poses(h, k) for k in kept):
             kept.append(h)
         if len(kept) > RIVALS:
             break
     return kept
 
 
-def _distinct_poses(a: Hypothesis, b: Hypothesis) -> bool:
+def distinct_poses(a: Hypothesis, b: Hypothesis) -> bool:
+    """Whether two poses are DISTINCT_M or DISTINCT_DEG apart."""
     turn = Rotation.from_matrix(a.world_from_optical.T @ b.world_from_optical).magnitude()
     return bool(np.linalg.norm(a.origin - b.origin) > DISTINCT_M
                 or np.degrees(turn) > DISTINCT_DEG)
