@@ -25,7 +25,7 @@ $(STAMP): $(PACKAGE_FILES)
 
 $(KERNEL_STAMP): $(STAMP) $(KERNEL_SOURCES)
 	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
-	$(PY) -c "from wsn_fusion_ros.filter.tracker import compile_kernels; compile_kernels()"
+	$(PY) -c "from wsn_fusion_ros.filter.live import compile_kernels; compile_kernels()"
 	touch $(KERNEL_STAMP)
 
 demo: setup

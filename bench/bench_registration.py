@@ -343,7 +343,7 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 20, profile: st
     import math as _math
 
     from wsn_fusion_ros.evaluation import camera_models as core_cameras
-    from wsn_fusion_ros.filter.live import LiveFusion
+    from wsn_fusion_ros.filter.live import LiveFusion, compile_kernels
     from wsn_fusion_ros.filter.tracker import RangeMeasurement
     from wsn_fusion_ros.params import build_config, load_params_file
 
@@ -351,6 +351,7 @@ def in_process(count: int, cameras: int, out: Path, ticks: int = 20, profile: st
     single = out / "in_process.yaml"
     single.write_text(yaml.safe_dump({"fusion_node": yaml.safe_load(path.read_text())["/**"]}))
     config = build_config(load_params_file(single))
+    compile_kernels()  # as fusion_node does: no kernel loads from numba's cache in the timing
     fusion = LiveFusion(config, core_cameras(config, {}), reorder_window=0.0,
                         time_jump=_math.inf)
     anchors = {k: np.array(v) for k, v in scene["anchors"].items()}

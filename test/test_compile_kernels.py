@@ -1,4 +1,4 @@
-"""tracker.compile_kernels compiles (or loads) every kernel the filters call, with the types they
+"""live.compile_kernels compiles (or loads) every kernel the filters call, with the types they
 call it with: a kernel first compiled on a live node's first camera frame stalled it for 4 s
 (image_tracks.doubtful_links), and its first registration for 1 s, while ranges went stale."""
 import subprocess
@@ -15,7 +15,7 @@ from pathlib import Path
 from numba.core.registry import CPUDispatcher
 import wsn_fusion_ros.filter as package
 from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
-from wsn_fusion_ros.filter.tracker import compile_kernels
+from wsn_fusion_ros.filter.live import compile_kernels
 from wsn_fusion_ros.params import build_config, load_params_file
 
 compile_kernels()

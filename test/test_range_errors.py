@@ -126,7 +126,7 @@ def test_a_partial_update_moves_each_state_by_its_share_of_the_gain_with_an_exac
 def test_only_the_bias_states_take_a_share_of_the_gain():
     errors = ErrorStates(config(**{"range_errors.bias": "per_anchor",
                                    "range_errors.bias_gain": 0.3}).range_errors, ANCHORS)
-    bias_columns = [errors.columns[a][errors.kinds[a] == 0][0] for a in ANCHORS]
+    bias_columns = [errors.columns[row][errors.kinds[row] == 0][0] for row in range(len(ANCHORS))]
     assert np.all(errors.gain_share[bias_columns] == 0.3)
     others = np.setdiff1d(np.arange(len(errors.gain_share)), bias_columns)
     assert len(others) == motion.STATE_DIM + errors.dim - len(ANCHORS)

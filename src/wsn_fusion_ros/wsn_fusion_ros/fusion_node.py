@@ -34,12 +34,11 @@ from .cli import params_file_problem, spin_until_stopped
 from .evaluation import camera_models, frame_appearance, range_from_msg, ranges_topic
 from .filter.camera import camera_info_problem
 from .filter.camera_check import OK, STOPPED, CameraPoseCheck
-from .filter.live import LiveFusion, Output, range_source
+from .filter.live import LiveFusion, Output, compile_kernels, range_source
 from .overlay import draw_tag
 from .filter.registration import OUTSIDE, UNKNOWN, Transition
 from .params import (MAIN_CAMERA, NODE_SCHEMA, PATTERN_SCHEMA, SCHEMA, ParamError, ParamSpec,
                      build_config, node_settings)
-from .filter.tracker import compile_kernels
 
 NAME = "fusion_node"
 READY_LOG = "ready: tracking"  # start-up line, after every publisher and subscription exists

@@ -26,10 +26,12 @@ class ErrorStates:
     """The layout of the states after the motion state: the range bias state(s) (`bias`: one
     `common` to all anchors, one `per_anchor`, or `none`) and, with `correlated_sigma` > 0, the
     correlated errors: one state all anchors share and one of each anchor's own (module
-    range_errors says how a range mixes them). `columns[anchor]` are the states its ranges
-    include, `kinds[anchor]` what each is (BIAS, SHARED, OWN), `gain_share` the share of its gain
-    each state takes in a range update (`bias_gain` for the biases, 1 for the rest; module
-    range_errors says why).
+    range_errors says how a range mixes them). Row k of `columns` are the states the ranges of
+    anchor k (in the order of `anchor_ids`) include, of `kinds` what each is (BIAS, SHARED,
+    OWN); every anchor has as many. `own[k]` is the index of anchor k's own correlated error in
+    `decay` and `noise` (-1 without), `shared` the shared one's (None without), `gain_share` the
+    share of its gain each state takes in a range update (`bias_gain` for the biases, 1 for the
+    rest; module range_errors says why).
     With `lever_sigma` > 0 (m, their prior sigma) the two lever-arm states of module lever_arm
     follow, which no range includes (`lever`: the first one's column)."""
 
@@ -50,8 +52,8 @@ class ErrorStates:
             for anchor in anchors:
                 columns[anchor].append(STATE_DIM)
                 kinds[anchor].append(BIAS)
-        self.own: dict[str, int] = {}  # each anchor's own correlated error, in decay/noise
-        self.shared: int | None = None  # the shared one
+        self.own = np.full(len(anchors), -1, dtype=np.int64)
+        self.shared: int | None = None
         if with_correlated:  # the part of the correlated error all anchors share
             self.shared = len(states)
             correlated.append(STATE_DIM + len(states))
@@ -59,13 +61,13 @@ class ErrorStates:
                 columns[anchor].append(STATE_DIM + len(states))
                 kinds[anchor].append(SHARED)
             states.append(correlated_state)
-        for anchor in anchors:
+        for row, anchor in enumerate(anchors):
             if self.bias == "per_anchor":
                 columns[anchor].append(STATE_DIM + len(states))
                 kinds[anchor].append(BIAS)
                 states.append(bias_state)
             if with_correlated:
-                self.own[anchor] = len(states)
+                self.own[row] = len(states)
                 columns[anchor].append(STATE_DIM + len(states))
                 kinds[anchor].append(OWN)
                 correlated.append(STATE_DIM + len(states))
@@ -74,8 +76,9 @@ class ErrorStates:
         if lever_sigma > 0.0:
             self.lever = STATE_DIM + len(states)
             states += [(0.0, lever_arm.WALK, lever_sigma**2)] * 2
-        self.columns = {anchor: np.array(cols, dtype=np.int64) for anchor, cols in columns.items()}
-        self.kinds = {anchor: np.array(k, dtype=np.int64) for anchor, k in kinds.items()}
+        shape = (len(anchors), len(columns[anchors[0]]) if anchors else 0)
+        self.columns = np.array([columns[a] for a in anchors], dtype=np.int64).reshape(shape)
+        self.kinds = np.array([kinds[a] for a in anchors], dtype=np.int64).reshape(shape)
         self.bias_column = {anchor: next(c for c, kind in zip(columns[anchor], kinds[anchor])
                                          if kind == BIAS)
                             for anchor in anchors} if self.bias != "none" else {}
@@ -119,4 +122,4 @@ class ErrorStates:
         """{anchor: `bias_of` it} (empty without bias states)."""
         if self.bias == "none":
             return {}
-        return {anchor: self.bias_of(anchor, x, P) for anchor in self.columns}
+        return {anchor: self.bias_of(anchor, x, P) for anchor in self.bias_column}

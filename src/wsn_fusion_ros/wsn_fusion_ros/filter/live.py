@@ -40,6 +40,7 @@ from .image_tracks import BoxTracker
 from .motion import position, position_covariance
 from ..params import FusionConfig
 from .registration import Registration
+from . import standing, tracker as tag_tracker
 from .standing import StandingFit
 from .stamps import FUTURE, JUMPED, STALE, UNSETTLED, StampPolicy
 from .tracker import Estimate, RangeMeasurement, TagTracker
@@ -253,6 +254,14 @@ class LiveFusion:
     def _moved(self, tags: Sequence[str], stamp: float) -> None:
         for tag in tags:
             self.last_applied[tag] = max(stamp, self.last_applied.get(tag, -math.inf))
+
+
+def compile_kernels() -> None:
+    """Have numba compile (or load from its cache) every kernel the live loop calls, with the
+    types it calls it with: a first call otherwise stalls for seconds, e.g. while a live node's
+    first measurements queue up."""
+    tag_tracker.compile_kernels()
+    standing.compile_kernels()
 
 
 def range_source(tag_id: str) -> str:

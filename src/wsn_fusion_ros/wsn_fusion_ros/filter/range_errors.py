@@ -45,28 +45,37 @@ class NoiseLearner:
     """Per-anchor white range variance by covariance matching: an exponential average (over
     about `window` ranges) of y^2 - h P h^T, the innovation's square less what the state's
     uncertainty explains (E[y^2] = h P h^T + r, Eq. 3), floored at `min_sigma`^2. A Range's own
-    variance (or `range_sigma`) is only the starting value; window 0 keeps it."""
+    variance (or `range_sigma`) is only the starting value; window 0 keeps it. `learned` holds
+    each anchor's (rows 0..`anchors`-1, the tracker's anchor_index; NaN until its first range),
+    for the compiled `noise_variance` and `learn_noise`."""
 
-    def __init__(self, window: int, min_sigma: float) -> None:
+    def __init__(self, window: int, min_sigma: float, anchors: int) -> None:
         self.window, self.min_variance = window, min_sigma**2
-        self.learned: dict[str, float] = {}
+        self.learned = np.full(anchors, np.nan)
 
-    def variance(self, anchor: str, given: float) -> float:
-        """The variance to use for the next range of `anchor` (m^2)."""
-        return self.learned.get(anchor, given) if self.window else given
+    def sigmas(self) -> dict[int, float]:
+        """{anchor row: learned white range sigma, m}, of the anchors that have one."""
+        return {int(row): float(np.sqrt(self.learned[row]))
+                for row in np.flatnonzero(~np.isnan(self.learned))}
 
-    def learn(self, anchor: str, given: float, innovation: float, hph: float) -> None:
-        """Take in one applied range's innovation (m) and h P h^T (m^2) before its update."""
-        if not self.window:
-            return
-        alpha = 1.0 / self.window
-        current = self.learned.get(anchor, given)
-        self.learned[anchor] = max(self.min_variance,
-                                   (1.0 - alpha) * current + alpha * (innovation**2 - hph))
 
-    def sigmas(self) -> dict[str, float]:
-        """{anchor: learned white range sigma, m}."""
-        return {anchor: float(np.sqrt(v)) for anchor, v in self.learned.items()}
+@njit(cache=True)
+def noise_variance(learned, row, given, window):  # pragma: no cover  (compiled by numba)
+    """The variance to use for the next range of anchor `row` (NoiseLearner; m^2): the learned
+    one, or `given` (the Range's own) before the first or with `window` 0."""
+    return learned[row] if window and not math.isnan(learned[row]) else given
+
+
+@njit(cache=True)
+def learn_noise(learned, row, given, innovation, hph, window,
+                min_variance):  # pragma: no cover  (compiled by numba)
+    """Take in one applied range of anchor `row`: its innovation (m) and h P h^T (m^2) before
+    its update (NoiseLearner)."""
+    if not window:
+        return
+    alpha = 1.0 / window
+    current = noise_variance(learned, row, given, window)
+    learned[row] = max(min_variance, (1.0 - alpha) * current + alpha * (innovation**2 - hph))
 
 
 RHO, SPREAD, PREVIOUS_STAMP, PREVIOUS_Z, SEEN = range(5)  # CorrelationLearner.state's columns
@@ -92,7 +101,7 @@ class CorrelationLearner:
 
     Anchors are rows 0..`anchors`-1 (the tracker's anchor_index); `state` holds each one's
     average (RHO), its SPREAD, the PREVIOUS_STAMP and PREVIOUS_Z of its last innovation and
-    whether it has an average yet (SEEN), for the compiled `learn` (_learn)."""
+    whether it has an average yet (SEEN), for the compiled `learn` (learn_whiteness)."""
 
     def __init__(self, memory: float, gain: float, anchors: int, limit: float = 10.0,
                  max_gap: float = 1.0) -> None:
@@ -122,9 +131,9 @@ class CorrelationLearner:
         `own`) and the shared one (`shared`) to `base` (the same at scale 1) times their
         scales."""
         resize = noise is not None
-        _learn(self.state, anchor, stamp, innovation, variance, self.memory, self.max_gap,
-               self.gain, self.limit, noise if resize else _NO_NOISE,
-               base if resize else _NO_NOISE, own, shared, resize)
+        learn_whiteness(self.state, anchor, stamp, innovation, variance, self.memory,
+                        self.max_gap, self.gain, self.limit, noise if resize else _NO_NOISE,
+                        base if resize else _NO_NOISE, own, shared, resize)
 
 
 _NO_NOISE = np.zeros(0)
@@ -148,9 +157,9 @@ def _shared_scale(state, gain, limit):  # pragma: no cover  (compiled by numba)
 
 
 @njit(cache=True)
-def _learn(state, anchor, stamp, innovation, variance, memory, max_gap, gain, limit, noise, base,
-           own, shared, resize):  # pragma: no cover  (compiled by numba)
-    """CorrelationLearner.learn as one kernel."""
+def learn_whiteness(state, anchor, stamp, innovation, variance, memory, max_gap, gain, limit,
+                    noise, base, own, shared, resize):  # pragma: no cover  (compiled by numba)
+    """CorrelationLearner.learn as one kernel (`state`: CorrelationLearner.state)."""
     z = innovation / math.sqrt(variance)
     row = state[anchor]
     elapsed = stamp - row[PREVIOUS_STAMP]  # NaN without a previous innovation: not <= max_gap

@@ -48,8 +48,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from numba import njit
+
 from . import motion
-from .range_errors import CorrelationLearner
+from .range_errors import CorrelationLearner, learn_whiteness
 from .ranges import link_floor
 from .tracker import range_update
 
@@ -60,10 +62,38 @@ VELOCITY = [1, 3]  # its velocity columns, held at zero by the fit
 FLOOR_REFRESH_S = 0.5  # s between recomputations of the covariance floor (the fit moves slowly)
 
 
-def _huber_nll(e: float, k: float) -> float:
+@njit(cache=True)
+def _huber_nll(e, k):  # pragma: no cover  (compiled by numba)
     """Negative log-likelihood (less the log of the scale) of a normalised innovation e with a
     Huber tail for e > k (an excess range), k = 0: Gaussian."""
     return k * e - 0.5 * k * k if 0.0 < k < e else 0.5 * e * e
+
+
+@njit(cache=True)
+def _standing_step(x, P, dt, walk, error_decay, error_noise, correlated_noise, anchors, row,
+                   error_columns, error_kinds, own_error, shared_error, gain_share, distance,
+                   tag_height, gate, huber_k, moving_innovation, moving_hph, variance, g, stamp,
+                   whiteness, memory, max_gap, whiteness_gain, limit):  # pragma: no cover
+    """One range of anchor `row` the moving filter applied (its innovation, h P h^T and
+    variance), as one kernel: the fit predicted over dt (no velocity: the position's random
+    walk instead) and updated with the filter's variance (range_update), the CUSUM statistic
+    g moved by the range's log-likelihood ratio (module docstring), and the fit's whiteness
+    test run as the filter's (tracker._sequential_step). Returns (x, P, g)."""
+    x, P = motion.predict(x, P, dt, 0.0, error_decay, error_noise)
+    P[0, 0] += walk * dt  # the position's random walk (x and y, motion.POSITION_INDEX)
+    P[2, 2] += walk * dt
+    x, P, _, innovation, hph = range_update(
+        x, P, anchors, row, error_columns[row], error_kinds[row], gain_share, distance, variance,
+        tag_height, gate, 0.0)
+    s_fit, s_moving = hph + variance, moving_hph + variance
+    step = (_huber_nll(innovation / math.sqrt(s_fit), huber_k) + 0.5 * math.log(s_fit)
+            - _huber_nll(moving_innovation / math.sqrt(s_moving), huber_k)
+            - 0.5 * math.log(s_moving))
+    if shared_error >= 0 and memory:  # wasted when g raises the alarm: start() forgets it
+        learn_whiteness(whiteness, row, stamp, innovation, s_fit, memory, max_gap,
+                        whiteness_gain, limit, error_noise, correlated_noise, own_error[row],
+                        shared_error, True)
+    return x, P, max(0.0, g + step)
 
 
 class StandingFit:
@@ -118,30 +148,19 @@ class StandingFit:
             return
         dt = max(m.stamp - self.stamp, 0.0)
         self.stamp = m.stamp
-        errors = moving.errors
-        x, P = motion.predict(self.x, self.P, dt, 0.0, errors.decay, self.noise)
-        P[0, 0] += self.walk * dt  # the position's random walk (x and y, motion.POSITION_INDEX)
-        P[2, 2] += self.walk * dt
-        variance = applied[2]
-        self.x, self.P, _, innovation, hph = range_update(
-            x, P, moving.anchor_rows, moving.anchor_index[m.anchor_id],
-            errors.columns[m.anchor_id], errors.kinds[m.anchor_id], errors.gain_share,
-            m.distance, variance, moving.config.tag_height, self.gate, 0.0)
-        s_fit, s_moving = hph + variance, applied[1] + applied[2]
-        step = (_huber_nll(innovation / math.sqrt(s_fit), self.huber_k) + 0.5 * math.log(s_fit)
-                - _huber_nll(applied[0] / math.sqrt(s_moving), self.huber_k)
-                - 0.5 * math.log(s_moving))
-        self.g = max(0.0, self.g + step)
+        errors, row, whiteness = moving.errors, moving.anchor_index[m.anchor_id], self.correlation
+        self.x, self.P, self.g = _standing_step(
+            self.x, self.P, dt, self.walk, errors.decay, self.noise, moving.correlated_noise,
+            moving.anchor_rows, row, errors.columns, errors.kinds, errors.own,
+            moving.shared_error, errors.gain_share, m.distance, moving.config.tag_height,
+            self.gate, self.huber_k, *applied, self.g, m.stamp, whiteness.state,
+            whiteness.memory, whiteness.max_gap, whiteness.gain, whiteness.limit)
         if self.g > self.alarm:  # moving: start again where the moving filter is
             self.start(m.stamp, moving)
             return
-        self.heard[moving.anchor_index[m.anchor_id]] = m.stamp
+        self.heard[row] = m.stamp
         if self.link_sigma and m.stamp - self.floor_stamp >= FLOOR_REFRESH_S:
             self._refresh_floor(m.stamp, moving)
-        if errors.shared is not None and self.correlation.memory:
-            self.correlation.learn(moving.anchor_index[m.anchor_id], m.stamp, innovation, s_fit,
-                                   self.noise, moving.correlated_noise, errors.own[m.anchor_id],
-                                   errors.shared)
 
     def _refresh_floor(self, stamp: float, moving: TagTracker) -> None:
         """The covariance floor of the links heard in the last `min_s` (module docstring)."""
@@ -167,3 +186,13 @@ class StandingFit:
                                      motion.position_covariance(self.P) + np.eye(2) * grow
                                      + self.floor))
         return self._offered[1]
+
+
+def compile_kernels() -> None:
+    """Have numba compile (or load from its cache) the fit's kernel with the types it is called
+    with (live.compile_kernels calls this)."""
+    x, P, none = np.zeros(motion.STATE_DIM), np.eye(motion.STATE_DIM), np.zeros(0)
+    columns = np.zeros((1, 0), dtype=np.int64)
+    _standing_step(x, P, 0.1, 0.01, none, none, none, np.ones((1, 3)), 0, columns, columns,
+                   np.full(1, -1), -1, np.ones(motion.STATE_DIM), 1.0, 1.0, 0.0, 0.0, 0.1, 0.01,
+                   0.04, 0.0, 1.0, np.zeros((1, 5)), 0.0, 1.0, 1.0, 10.0)

@@ -29,7 +29,8 @@ from .camera_measurement import (PROBLEMS, USABLE, BoxObservations, CameraObserv
 from .image_tracks import FrameTracks, TrackBinding
 from ..params import FusionConfig
 from .error_states import NO_COLUMNS, ErrorStates
-from .range_errors import CorrelationLearner, NoiseLearner, error_weights
+from .range_errors import (CorrelationLearner, NoiseLearner, error_weights, learn_noise,
+                           learn_whiteness, noise_variance)
 from .ranges import link_floor, multilaterate, predicted_range, range_jacobian
 
 
@@ -132,12 +133,15 @@ class TagTracker:
                  and config.camera.measurement == "pixel" else 0.0)
         self.errors = ErrorStates(errors, self.anchors, lever)
         self.noise = NoiseLearner(config.range_errors.noise_window if sequential else 0,
-                                  config.range_errors.min_sigma if sequential else 0.0)
+                                  config.range_errors.min_sigma if sequential else 0.0,
+                                  len(self.anchors))
         self.huber_k = config.range_errors.excess_huber_k if sequential else 0.0
         self.correlation = CorrelationLearner(
             config.range_errors.whiteness_memory if sequential else 0.0,
             config.range_errors.whiteness_gain, len(self.anchors))
         self.correlated_noise = self.errors.noise.copy()  # at scale 1 (CorrelationLearner)
+        self.shared_error = -1 if self.errors.shared is None else self.errors.shared
+        self.state_dim = motion.STATE_DIM + self.errors.dim
         self.counts: Counter[str] = Counter()
         self.range_window = RangeWindow(config.window_size)
         self.recent_ranges: deque[RangeMeasurement] = deque(maxlen=config.start_ranges)
@@ -360,7 +364,8 @@ class TagTracker:
         return m.variance if m.variance > 0.0 else self.config.range_sigma**2
 
     def _variance(self, m: RangeMeasurement) -> float:
-        return self.noise.variance(m.anchor_id, self._given_variance(m))
+        return noise_variance(self.noise.learned, self.anchor_index[m.anchor_id],
+                              self._given_variance(m), self.noise.window)
 
     def bias(self, anchor_id: str) -> tuple[float, float]:
         """The range bias estimate of an anchor and its sigma, m ((0, 0) without bias states
@@ -374,8 +379,9 @@ class TagTracker:
         if self.initialised:
             for anchor, (bias, sigma) in self.errors.biases(self.x, self.P).items():
                 learned[anchor].update(bias_m=bias, bias_sigma_m=sigma)
-        for anchor, sigma in self.noise.sigmas().items():
-            learned[anchor]["noise_sigma_m"] = sigma
+        names = list(self.anchors)
+        for row, sigma in self.noise.sigmas().items():
+            learned[names[row]]["noise_sigma_m"] = sigma
         return {anchor: values for anchor, values in learned.items() if values}
 
     def lever_arm(self) -> dict[str, float]:
@@ -430,40 +436,29 @@ class TagTracker:
                 self.range_verdict = "gated"
                 return None
             gate = 0.0
-        if len(self.x) != motion.STATE_DIM + self.errors.dim:  # the kernel does not check
+        if self.x.shape[0] != self.state_dim:  # the kernel does not check
             raise ValueError(f"state of {len(self.x)} elements, the layout has "
-                             f"{motion.STATE_DIM + self.errors.dim}")
+                             f"{self.state_dim}")
         distance, bias_variance = m.distance, 0.0
         if self.radio is not None:  # the range less the twin's bias, and its uncertainty
             bias, bias_sigma = self.radio.bias(m.anchor_id)
             distance, bias_variance = distance - bias, bias_sigma**2
-        variance = self._variance(m) + bias_variance
-        self.x, self.P, accepted, innovation, hph = _range_step(
-            self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, self.errors.decay,
-            self.errors.noise, self.anchor_rows, self.anchor_index[m.anchor_id],
-            self.errors.columns[m.anchor_id], self.errors.kinds[m.anchor_id],
-            self.errors.gain_share, distance, variance, cfg.tag_height, gate, self.huber_k)
+        errors, noise, whiteness = self.errors, self.noise, self.correlation
+        self.x, self.P, accepted, innovation, hph, variance = _sequential_step(
+            self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, errors.decay, errors.noise,
+            self.correlated_noise, self.anchor_rows, self.anchor_index[m.anchor_id],
+            errors.columns, errors.kinds, errors.own, self.shared_error, errors.gain_share,
+            distance, self._given_variance(m), bias_variance, m.stamp, cfg.tag_height, gate,
+            self.huber_k, noise.learned, noise.window, noise.min_variance, whiteness.state,
+            whiteness.memory, whiteness.max_gap, whiteness.gain, whiteness.limit)
         self.stamp = m.stamp
         if not accepted:
             self.counts["rejected_ranges.gated"] += 1
             self.range_verdict = "gated"
             return self._after_rejection()
-        self.noise.learn(m.anchor_id, self._given_variance(m), innovation, hph + bias_variance)
-        self._learn_correlation(m.anchor_id, m.stamp, innovation, hph + variance)
         self.last_innovation = (innovation, hph, variance)
         self.consecutive_rejections = 0
         return self._estimate()
-
-    def _learn_correlation(self, anchor: str, stamp: float, innovation: float,
-                           variance: float) -> None:
-        """Feed the whiteness test (CorrelationLearner) and resize the anchor's own and the
-        shared correlated error by it (this filter's own ErrorStates)."""
-        errors = self.errors
-        if errors.shared is None or not self.correlation.memory:
-            return
-        self.correlation.learn(self.anchor_index[anchor], stamp, innovation, variance,
-                               errors.noise, self.correlated_noise, errors.own[anchor],
-                               errors.shared)
 
     def _after_rejection(self) -> Estimate | None:
         """Too many gated ranges in a row mean the track is lost: start again from the ranges."""
@@ -734,6 +729,34 @@ def _range_step(x, P, dt, q, error_decay, error_noise, anchors, anchor_index, er
 
 
 @njit(cache=True)
+def _sequential_step(x, P, dt, q, error_decay, error_noise, correlated_noise, anchors, row,
+                     error_columns, error_kinds, own_error, shared_error, gain_share, distance,
+                     given_variance, bias_variance, stamp, tag_height, gate, huber_k, learned,
+                     noise_window, min_variance, whiteness, memory, max_gap, whiteness_gain,
+                     limit):  # pragma: no cover
+    """`_range_step` for a range to anchor `row` with what the filter learns from it, as one
+    kernel: its variance is the anchor's learned white noise (range_errors.noise_variance, from
+    `given_variance`, the Range's own) plus `bias_variance` (the radio twin's bias's); once
+    applied, the white noise learns (range_errors.learn_noise) and, with a shared correlated
+    error (`shared_error` >= 0) and a whiteness `memory`, the whiteness test resizes the
+    anchor's own and the shared correlated error (CorrelationLearner: `error_noise` from
+    `correlated_noise`, the same at scale 1). Returns (x, P, accepted, innovation, h P h^T
+    before it, the variance used)."""
+    variance = noise_variance(learned, row, given_variance, noise_window) + bias_variance
+    x, P, accepted, innovation, hph = _range_step(
+        x, P, dt, q, error_decay, error_noise, anchors, row, error_columns[row], error_kinds[row],
+        gain_share, distance, variance, tag_height, gate, huber_k)
+    if accepted:
+        learn_noise(learned, row, given_variance, innovation, hph + bias_variance, noise_window,
+                    min_variance)
+        if shared_error >= 0 and memory:
+            learn_whiteness(whiteness, row, stamp, innovation, hph + variance, memory, max_gap,
+                            whiteness_gain, limit, error_noise, correlated_noise, own_error[row],
+                            shared_error, True)
+    return x, P, accepted, innovation, hph, variance
+
+
+@njit(cache=True)
 def range_update(x, P, anchors, anchor_index, error_columns, error_kinds, gain_share, distance,
                  variance, tag_height, gate, huber_k):  # pragma: no cover
     """The update half of `_range_step` at an already predicted state (x, P): (x, P, accepted,
@@ -791,8 +814,11 @@ def compile_kernels() -> None:
         _usable_boxes(np.zeros((1, 1), dtype=np.int64), np.ones((1, 1)),
                       np.ones((1, 1), dtype=bool), *twin, np.full(1, row), np.ones(1), 2)
     ekf.update_scalar(x, P, 0.0, np.ones(motion.STATE_DIM), 1.0)
-    _range_step(x, P, 0.1, 0.1, none, none, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS,
-                np.ones(motion.STATE_DIM), 1.0, 1.0, 1.0, 0.0, 0.0)
+    columns = NO_COLUMNS[None, :]
+    noise_variance(np.full(1, np.nan), 0, 1.0, 0)  # TagTracker._variance's
+    _sequential_step(x, P, 0.1, 0.1, none, none, none, anchor[None, :], 0, columns, columns,
+                     np.full(1, -1), -1, np.ones(motion.STATE_DIM), 1.0, 1.0, 0.0, 0.0, 1.0, 0.0,
+                     0.0, np.full(1, np.nan), 0, 0.0, np.zeros((1, 5)), 0.0, 1.0, 1.0, 10.0)
     range_update(x, P, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, np.ones(motion.STATE_DIM),
                  1.0, 1.0, 1.0, 0.0, 0.0)  # the standing fit's (module standing)
     link_floor(x, anchor[None, :], np.zeros(1, dtype=np.int64), 1.0, 0.1)
