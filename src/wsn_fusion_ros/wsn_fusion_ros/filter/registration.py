@@ -251,8 +251,9 @@ def inside_probability(mean: Sequence[float], cov: np.ndarray,
     its foot point and T Owen's T function (scipy's C function, called from the kernel).
     """
     packed = polygons if isinstance(polygons, Polygons) else pack_polygons(polygons)
-    return _inside_probability(OWENS_T, float(mean[0]), float(mean[1]), float(cov[0][0]),
-                               float(cov[0][1]), float(cov[1][1]), *packed)
+    cov = np.asarray(cov, dtype=float)
+    return _inside_probability(OWENS_T, float(mean[0]), float(mean[1]), cov.item(0, 0),
+                               cov.item(0, 1), cov.item(1, 1), *packed)
 
 
 def compile_kernels() -> None:
@@ -409,38 +410,47 @@ class Registrar:
         cfg = self.config
         self.tracking, self.probability = True, probability
         point = None if position is None else np.asarray(position, dtype=float)[:2]
-        if self._last is not None and stamp - self._last[0] > cfg.gap_s:
+        last = self._last
+        if last is not None and stamp - last[0] > cfg.gap_s:
             self._forget_path()
+            last = None
         if self._first is None:
             self._first = stamp
-        inside = None if point is None else _inside_any(float(point[0]), float(point[1]),
+        inside = None if point is None else _inside_any(point.item(0), point.item(1),
                                                          *cfg.packed_interior)
         dt = 0.0
-        if self._last is not None:
-            dt = max(stamp - self._last[0], 0.0)
-            self._door_test(stamp, point, probability, inside)
+        if last is not None:
+            dt = max(stamp - last[0], 0.0)
+            if point is None or last[1] is None or inside != last[3]:  # else not crossed
+                self._door_test(stamp, point, probability, inside)
         self._last = (stamp, point, probability, inside)
         if point is not None:
-            self._path.append((stamp, point))
-            while self._path[0][0] < stamp - APPROACH_S[1]:
-                self._path.popleft()
+            path, horizon = self._path, stamp - APPROACH_S[1]
+            path.append((stamp, point))
+            while path[0][0] < horizon:
+                path.popleft()
         cap = cfg.max_log_odds
         p = min(max(probability, 1e-300), 1.0)
         log_odds = cap if p >= 1.0 else max(-cap, min(cap, math.log(p) - math.log1p(-p)))
         target = None
+        evidence, registered, door_side = self._evidence, self.registered, self._door_side
         for side, rate in ((INSIDE, log_odds - cfg.enter_log_odds),
                            (OUTSIDE, cfg.leave_log_odds - log_odds)):
-            if not self._may_go(side):
+            # evidence counts for the first determination, after a gap, or for the side the
+            # track last crossed into through a door
+            if registered is not None and door_side is not None and door_side != side:
                 continue
-            before = self._evidence[side]
+            before = evidence[side]
             after = max(0.0, before + rate * dt)
             if after > 0.0 and before == 0.0:
                 self._run_start[side] = stamp - dt
-            self._evidence[side] = after
-            needed = (cfg.evidence if self._door_side == side and self.registered
+            evidence[side] = after
+            if side == registered:
+                continue
+            needed = (cfg.evidence if door_side == side and registered
                       and self._approached.get(side, True) else cfg.first_evidence)
-            if (side != self.registered and after >= needed
-                    and stamp - self._run_start.get(side, stamp) >= cfg.min_dwell_s):
+            dwell = stamp - self._run_start.get(side, stamp)
+            if after >= needed and dwell >= cfg.min_dwell_s:
                 target = side
         if target is None:
             return None
@@ -455,22 +465,16 @@ class Registrar:
         return Transition(self.tag_id, self.filter, event, previous, target, crossing,
                           probability, stamp)
 
-    def _may_go(self, side: str) -> bool:
-        """Whether evidence for a side counts: the first determination, after a gap, or when the
-        track last crossed into that side through a door."""
-        return self.registered is None or self._door_side in (None, side)
-
     def _door_test(self, stamp: float, point: np.ndarray | None, probability: float,
                    inside1: bool | None) -> None:
         """Record a crossing of the interior's boundary through a door since the last update
-        (`inside1`: whether `point` is inside)."""
-        t0, p0, prob0, inside0 = self._last
+        (`inside1`: whether `point` is inside; with both points known, update calls this only
+        when it differs from the last one's)."""
+        t0, p0, prob0, _ = self._last
         if point is None or p0 is None:
             if (prob0 <= 0.5 < probability) or (prob0 >= 0.5 > probability):
                 f = (0.5 - prob0) / (probability - prob0)
                 self._crossed(INSIDE if probability > 0.5 else OUTSIDE, t0 + f * (stamp - t0))
-            return
-        if inside0 == inside1:
             return
         hits = _segment_crossings(p0, point, self.config.interior_polygons)
         lines = self.config.door_lines
