@@ -44,7 +44,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     views = observe_frame_of(filters, frame, frame_id, stamp)
     bindings = [tracker.binding(frame_id, tracks) for tracker in filters]
     feed_pose_check(filters, views, frame_id)
-    offered = np.ones((len(filters), len(boxes)), dtype=bool)
+    offered = np.full((len(filters), len(boxes)), True)
     check = first.camera_checks.get(frame_id)  # shared by the tags
     may_stop = check is not None and not check.in_use
     for row, tracker in enumerate(filters):

@@ -116,7 +116,7 @@ class ErrorStates:
         if self.bias == "none":
             return 0.0, 0.0
         column = self.bias_column[anchor]
-        return float(x[column]), math.sqrt(P[column, column])
+        return x.item(column), math.sqrt(P.item(column, column))
 
     def biases(self, x: np.ndarray, P: np.ndarray) -> dict[str, tuple[float, float]]:
         """{anchor: `bias_of` it} (empty without bias states)."""

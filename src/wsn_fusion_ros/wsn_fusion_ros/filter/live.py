@@ -229,7 +229,7 @@ class LiveFusion:
         outputs = []
         if kind == RANGE:
             tag_id, m = payload
-            self._moved([tag_id], stamp)
+            self.last_applied[tag_id] = max(stamp, self.last_applied.get(tag_id, -math.inf))
             for name, trackers in (("wsn", self.wsn), ("fused", self.fused)):  # the twin first
                 estimate = trackers[tag_id].add_range(m)
                 if estimate is not None:

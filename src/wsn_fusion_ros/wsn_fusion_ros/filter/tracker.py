@@ -222,7 +222,7 @@ class TagTracker:
         if self.camera_stopped(frame_id, views, 0):
             return None
         view, twin = views.view(0)
-        offered = np.ones((1, len(boxes)), dtype=bool)
+        offered = np.full((1, len(boxes)), True)
         if binding is not None and (allowed := binding.allowed(tracks)) is not None:
             offered[0] = allowed
         candidates = frame_candidates([self], views, offered,
@@ -483,7 +483,7 @@ class TagTracker:
             frame_id, boxes = self.pending_boxes
             frame = prepare_boxes(boxes, self.cameras[frame_id], self.config.camera)
             views = observe_frame_of([self], frame, frame_id, stamp)
-            offered = np.ones((1, len(boxes)), dtype=bool)
+            offered = np.full((1, len(boxes)), True)
             chosen = self._unambiguous_best(views.view(0)[0].seen,
                                             frame_candidates([self], views, offered, [0.0]).of(0))
             observation = None if chosen is None else views.fused.seen(0).observation(chosen[1])
@@ -565,7 +565,7 @@ class FrameCandidates(NamedTuple):
 
     def of(self, k: int) -> Candidates:
         """Tracker k's Candidates."""
-        indices = np.flatnonzero(self.usable[k])
+        indices = self.usable[k].nonzero()[0]
         return Candidates(self.distances[k, indices], indices, self.radio[k, indices])
 
 
@@ -583,7 +583,7 @@ def frame_candidates(trackers: Sequence[TagTracker], views: FrameViews, offered:
     twin_seen = (NO_TWIN_ROWS if twins is None else (twins.problems, twins.distances))
     usable, radio, refused = _usable_boxes(fused.problems, fused.distances, offered, *twin_seen,
                                            views.twin_rows, gates, dof)
-    if refused.any():
+    if np.count_nonzero(refused):  # (ndarray.any costs several times as much on a small array)
         rows, problems = np.nonzero(refused)
         for row, problem, count in zip(rows.tolist(), problems.tolist(),
                                        refused[rows, problems].tolist()):
@@ -607,8 +607,10 @@ def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id
 
     fused, priors = observed(list(trackers), first.errors.lever)
     guarded = [k for k, t in enumerate(trackers) if t.radio is not None and t.radio.initialised]
-    twin_rows = np.full(len(trackers), -1, dtype=np.int64)
-    twin_rows[guarded] = np.arange(len(guarded))
+    rows = [-1] * len(trackers)
+    for row, k in enumerate(guarded):
+        rows[k] = row
+    twin_rows = np.array(rows, dtype=np.int64)
     twins, twin_priors = (observed([trackers[k].radio for k in guarded], None) if guarded
                           else (None, None))
     return FrameViews(fused, priors, twins, twin_priors, twin_rows)
@@ -662,10 +664,15 @@ def feed_pose_check(trackers: Sequence[TagTracker], views: FrameViews, frame_id:
 def _predicted_together(filters: Sequence[TagTracker], stamp: float) -> Priors:
     """`TagTracker.predicted` of started filters of one layout, all at once, stacked."""
     first = filters[0]
-    return Priors(*motion.predict_each(  # np.array stacks in C; np.stack in Python
-        np.array([f.stamp for f in filters]), np.array([f.x for f in filters]),
-        np.array([f.P for f in filters]), stamp, first.config.process_noise_q,
-        first.errors.decay, np.array([f.errors.noise for f in filters])))
+    if len(filters) == 1:  # a tag alone: its arrays as stacks of one (views where contiguous)
+        states, covariances, noises = (np.ascontiguousarray(a[None]) for a in (
+            first.x, first.P, first.errors.noise))
+    else:  # np.array stacks in C; np.stack in Python
+        states, covariances = np.array([f.x for f in filters]), np.array([f.P for f in filters])
+        noises = np.array([f.errors.noise for f in filters])
+    return Priors(*motion.predict_each(np.array([f.stamp for f in filters]), states, covariances,
+                                       stamp, first.config.process_noise_q, first.errors.decay,
+                                       noises))
 
 
 NO_CAMERA_ROWS = (np.zeros(0), np.zeros((0, motion.STATE_DIM)), np.zeros((0, 0)))
