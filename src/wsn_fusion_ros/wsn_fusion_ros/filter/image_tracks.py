@@ -166,8 +166,11 @@ def _met(tracks: Sequence[_Track], near: np.ndarray) -> list[frozenset[int]]:
     stamps = np.array([t.stamp for t in tracks])
     latest = np.where(near, stamps[:, None], -np.inf).max(axis=0, initial=-np.inf)
     together = near & (stamps[:, None] == latest[None, :])
-    ids = np.array([t.track_id for t in tracks], dtype=np.int64)
-    return [frozenset(ids[rows].tolist()) for rows in together.T]
+    ids = [t.track_id for t in tracks]
+    met: list[list[int]] = [[] for _ in range(near.shape[1])]
+    for column, row in zip(*np.nonzero(together.T)):  # (indexing ids per column costs more)
+        met[column].append(ids[row])
+    return [frozenset(column) for column in met]
 
 
 def _reshaped(before: Sequence[Box], after: Sequence[Box]) -> np.ndarray:

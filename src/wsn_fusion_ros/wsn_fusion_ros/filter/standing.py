@@ -182,9 +182,10 @@ class StandingFit:
             return None
         if self._offered is None or self._offered[0] != stamp:
             grow = self.walk * max(stamp - self.stamp, 0.0)
-            self._offered = (stamp, (motion.position(self.x).copy(),
-                                     motion.position_covariance(self.P) + np.eye(2) * grow
-                                     + self.floor))
+            cov = motion.position_covariance(self.P).copy()
+            cov[0, 0] += grow  # (the random walk's, as P + grow I; np.eye costs more than this)
+            cov[1, 1] += grow
+            self._offered = (stamp, (motion.position(self.x).copy(), cov + self.floor))
         return self._offered[1]
 
 

@@ -271,7 +271,7 @@ class TagTracker:
         if frame_id not in self.cameras:
             self.counts["rejected_detections.unknown_camera"] += 1
             return False
-        if not self.initialised:
+        if self.x is None:  # not started (the property costs more, for every tag and frame)
             self.counts["rejected_detections.before_start"] += 1
             return False
         if stamp < self.stamp:
@@ -281,7 +281,7 @@ class TagTracker:
             self.counts["rejected_detections.integrity_holdoff"] += 1
             return False
         silence = self.config.integrity_radio_silence
-        if (silence > 0.0 and self.radio is not None and self.radio.initialised
+        if (silence > 0.0 and self.radio is not None and self.radio.x is not None
                 and stamp - self.radio.stamp > silence):
             self.counts["rejected_detections.radio_silent"] += 1  # the tag has left, or its
             return False  # radio failed: the twin's grown covariance would let any box pass
@@ -665,8 +665,8 @@ def _predicted_together(filters: Sequence[TagTracker], stamp: float) -> Priors:
     """`TagTracker.predicted` of started filters of one layout, all at once, stacked."""
     first = filters[0]
     if len(filters) == 1:  # a tag alone: its arrays as stacks of one (views where contiguous)
-        states, covariances, noises = (np.ascontiguousarray(a[None]) for a in (
-            first.x, first.P, first.errors.noise))
+        states, covariances = np.ascontiguousarray(first.x[None]), np.ascontiguousarray(first.P[None])
+        noises = np.ascontiguousarray(first.errors.noise[None])
     else:  # np.array stacks in C; np.stack in Python
         states, covariances = np.array([f.x for f in filters]), np.array([f.P for f in filters])
         noises = np.array([f.errors.noise for f in filters])
