@@ -75,6 +75,7 @@ class LiveFusion:
         self.box_trackers = ({spec.frame_id: BoxTracker(config.camera.track_max_gap)
                               for spec in config.cameras} if binding else {})  # for binding only
         self.stamps = StampPolicy(config.max_future_s, config.max_age_s)
+        self._range_sources = {tag: range_source(tag) for tag in config.tag_ids}
         self.max_range = config.max_range
         self.counts: Counter[str] = Counter()
         self._queue: list = []
@@ -123,7 +124,7 @@ class LiveFusion:
         if m.distance > self.max_range:  # the opt-in extent rule; NaN: the tracker counts it
             self.counts["rejected_ranges.implausible"] += 1
             return []
-        return self._add(m.stamp, RANGE, (tag_id, m), arrival, clock, range_source(tag_id))
+        return self._add(m.stamp, RANGE, (tag_id, m), arrival, clock, self._range_sources[tag_id])
 
     def add_detections(self, stamp: float, boxes: Sequence[Box], arrival: float,
                        frame_id: str, clock: float | None = None,
@@ -170,6 +171,8 @@ class LiveFusion:
         if self._late(stamp, kind, payload):
             self.counts["dropped_late"] += 1
             return []
+        if self.reorder_window <= 0.0 and not self._queue:  # nothing to wait for (evaluate)
+            return self._apply(stamp, kind, payload)
         heapq.heappush(self._queue, (stamp, kind, next(self._order), arrival, payload))
         return self.flush(arrival)
 

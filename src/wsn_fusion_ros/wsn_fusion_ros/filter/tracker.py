@@ -826,9 +826,7 @@ def compile_kernels() -> None:
     _sequential_step(x, P, 0.1, 0.1, none, none, none, anchor[None, :], 0, columns, columns,
                      np.full(1, -1), -1, np.ones(motion.STATE_DIM), 1.0, 1.0, 0.0, 0.0, 1.0, 0.0,
                      0.0, np.full(1, np.nan), 0, 0.0, np.zeros((1, 5)), 0.0, 1.0, 1.0, 10.0)
-    range_update(x, P, anchor[None, :], 0, NO_COLUMNS, NO_COLUMNS, np.ones(motion.STATE_DIM),
-                 1.0, 1.0, 1.0, 0.0, 0.0)  # the standing fit's (module standing)
-    link_floor(x, anchor[None, :], np.zeros(1, dtype=np.int64), 1.0, 0.1)
+    link_floor(x, anchor[None, :], np.zeros(1, dtype=np.int64), 1.0, 0.1)  # the standing fit's
     _window_update(x, P, 0.1, 0.1, none, none, np.ones((2, 3)), np.ones(2), np.ones(2), 1, 2,
                    1.0, *NO_CAMERA_ROWS)
     camera_measurement.compile_kernels(x, P)
