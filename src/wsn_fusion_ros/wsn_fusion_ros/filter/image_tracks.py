@@ -168,7 +168,8 @@ def _met(tracks: Sequence[_Track], near: np.ndarray) -> list[frozenset[int]]:
     together = near & (stamps[:, None] == latest[None, :])
     ids = [t.track_id for t in tracks]
     met: list[list[int]] = [[] for _ in range(near.shape[1])]
-    for column, row in zip(*np.nonzero(together.T)):  # (indexing ids per column costs more)
+    columns, rows = np.nonzero(together.T)  # (indexing ids per column costs more)
+    for column, row in zip(columns.tolist(), rows.tolist()):
         met[column].append(ids[row])
     return [frozenset(column) for column in met]
 
