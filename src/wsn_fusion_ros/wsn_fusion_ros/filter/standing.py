@@ -47,7 +47,6 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-
 from numba import njit
 
 from . import motion

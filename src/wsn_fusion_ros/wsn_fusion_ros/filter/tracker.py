@@ -665,7 +665,8 @@ def _predicted_together(filters: Sequence[TagTracker], stamp: float) -> Priors:
     """`TagTracker.predicted` of started filters of one layout, all at once, stacked."""
     first = filters[0]
     if len(filters) == 1:  # a tag alone: its arrays as stacks of one (views where contiguous)
-        states, covariances = np.ascontiguousarray(first.x[None]), np.ascontiguousarray(first.P[None])
+        states = np.ascontiguousarray(first.x[None])
+        covariances = np.ascontiguousarray(first.P[None])
         noises = np.ascontiguousarray(first.errors.noise[None])
     else:  # np.array stacks in C; np.stack in Python
         states, covariances = np.array([f.x for f in filters]), np.array([f.P for f in filters])
