@@ -29,7 +29,7 @@ class ErrorStates:
     range_errors says how a range mixes them). Row k of `columns` are the states the ranges of
     anchor k (in the order of `anchor_ids`) include, of `kinds` what each is (BIAS, SHARED,
     OWN); every anchor has as many. `own[k]` is the index of anchor k's own correlated error in
-    `decay` and `noise` (-1 without), `shared` the shared one's (None without), `gain_share` the
+    `decay` and `noise` (-1 without), `shared` the shared one's (-1 without), `gain_share` the
     share of its gain each state takes in a range update (`bias_gain` for the biases, 1 for the
     rest; module range_errors says why).
     With `lever_sigma` > 0 (m, their prior sigma) the two lever-arm states of module lever_arm
@@ -53,7 +53,7 @@ class ErrorStates:
                 columns[anchor].append(STATE_DIM)
                 kinds[anchor].append(BIAS)
         self.own = np.full(len(anchors), -1, dtype=np.int64)
-        self.shared: int | None = None
+        self.shared = -1
         if with_correlated:  # the part of the correlated error all anchors share
             self.shared = len(states)
             correlated.append(STATE_DIM + len(states))

@@ -151,7 +151,7 @@ class StandingFit:
         self.x, self.P, self.g = _standing_step(
             self.x, self.P, dt, self.walk, errors.decay, self.noise, moving.correlated_noise,
             moving.anchor_rows, row, errors.columns, errors.kinds, errors.own,
-            moving.shared_error, errors.gain_share, m.distance, moving.config.tag_height,
+            errors.shared, errors.gain_share, m.distance, moving.config.tag_height,
             self.gate, self.huber_k, *applied, self.g, m.stamp, whiteness.state,
             whiteness.memory, whiteness.max_gap, whiteness.gain, whiteness.limit)
         if self.g > self.alarm:  # moving: start again where the moving filter is

@@ -140,7 +140,6 @@ class TagTracker:
             config.range_errors.whiteness_memory if sequential else 0.0,
             config.range_errors.whiteness_gain, len(self.anchors))
         self.correlated_noise = self.errors.noise.copy()  # at scale 1 (CorrelationLearner)
-        self.shared_error = -1 if self.errors.shared is None else self.errors.shared
         self.state_dim = motion.STATE_DIM + self.errors.dim
         self.counts: Counter[str] = Counter()
         self.range_window = RangeWindow(config.window_size)
@@ -447,7 +446,7 @@ class TagTracker:
         self.x, self.P, accepted, innovation, hph, variance = _sequential_step(
             self.x, self.P, m.stamp - self.stamp, cfg.process_noise_q, errors.decay, errors.noise,
             self.correlated_noise, self.anchor_rows, self.anchor_index[m.anchor_id],
-            errors.columns, errors.kinds, errors.own, self.shared_error, errors.gain_share,
+            errors.columns, errors.kinds, errors.own, errors.shared, errors.gain_share,
             distance, self._given_variance(m), bias_variance, m.stamp, cfg.tag_height, gate,
             self.huber_k, noise.learned, noise.window, noise.min_variance, whiteness.state,
             whiteness.memory, whiteness.max_gap, whiteness.gain, whiteness.limit)
@@ -834,7 +833,6 @@ def compile_kernels() -> None:
     image_tracks.doubtful_links(np.zeros((1, 1)), np.zeros(1, dtype=np.int64),
                                 np.zeros(1, dtype=np.int64))
     registration.compile_kernels()
-    CorrelationLearner(1.0, 1.0, 1).learn(0, 0.0, 0.0, 1.0, np.ones(2), np.ones(2), 0, 1)
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
     ekf.update(x, P, *camera_rows)
     ekf.mahalanobis_squared(camera_rows[0][None, :], ekf.innovation_covariance(P, *camera_rows[1:]))
