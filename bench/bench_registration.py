@@ -100,10 +100,13 @@ def true_crossings(count: int, start: float, end: float) -> int:
     return total
 
 
-def params(count: int, cameras: int, out: Path) -> tuple[Path, dict]:
-    """One params file for every shard (`/**`); the scene's params with `count` tags and the
-    first `cameras` of CAMERAS (0: ranges only)."""
+def params(count: int, cameras: int, out: Path, executor: str = "") -> tuple[Path, dict]:
+    """One params file for every shard (`/**`); the scene's params with `count` tags, the
+    first `cameras` of CAMERAS (0: ranges only) and fusion_node's `executor` (default: its
+    default)."""
     scene = scenario_params(SCENARIOS["tram_stop"](1))["fusion_node"]["ros__parameters"]
+    if executor:
+        scene["executor"] = executor
     scene["cameras"] = {k: v for k, v in scene["cameras"].items() if k in CAMERAS[1:cameras]}
     if not scene["cameras"]:
         del scene["cameras"]
@@ -273,8 +276,9 @@ def counts(diagnostics: dict[str, DiagnosticArray]) -> dict:
     return total
 
 
-def measure(count: int, shards: int, cameras: int, seconds: float, env: dict, out: Path) -> dict:
-    path, scene = params(count, cameras, out)
+def measure(count: int, shards: int, cameras: int, seconds: float, env: dict, out: Path,
+            executor: str = "") -> dict:
+    path, scene = params(count, cameras, out, executor)
     tags = tag_names(count)
     with ExitStack() as stack:
         procs = []
@@ -331,7 +335,7 @@ def measure(count: int, shards: int, cameras: int, seconds: float, env: dict, ou
     return {**counts(harness.diagnostics), **harness.published, "cpu": cpu,
             "harness_cpu": harness_cpu, "seconds": seconds, "drain": drain, "behind": harness.behind,
             "events": len(fused), "latencies": latencies, "shards": shards, "tags_n": count,
-            "cameras": cameras,
+            "cameras": cameras, "executor": executor or "default",
             "crossings": true_crossings(count, *window)}
 
 
@@ -432,12 +436,14 @@ def where_one_node_stops(runs: list[dict]) -> list[str]:
     """A sentence per load with one shard: whether one node keeps up, and what sharding did."""
     lines = []
     for r in (r for r in runs if r["shards"] == 1):
-        load = f"{r['tags_n']} tags × {r['cameras']} cameras"
+        load = f"{r['tags_n']} tags × {r['cameras']} cameras" + (
+            f", executor {r['executor']}" if r["executor"] != "default" else "")
         verdict = (f"one fusion_node keeps up ({r['cpu'][0]:.0%} of a core)" if keeps_up(r) else
                    f"one fusion_node does not keep up ({r['cpu'][0]:.0%} of a core, "
                    f"{not_applied(r)} ranges not applied)")
-        sharded = [s for s in runs if s["shards"] > 1 and (s["tags_n"], s["cameras"])
-                   == (r["tags_n"], r["cameras"])]
+        sharded = [s for s in runs if s["shards"] > 1 and (s["tags_n"], s["cameras"],
+                                                           s["executor"])
+                   == (r["tags_n"], r["cameras"], r["executor"])]
         for s in sharded:
             verdict += (f"; {s['shards']} shards {'keep' if keeps_up(s) else 'do not keep'} up "
                         f"({' + '.join(f'{c:.0%}' for c in s['cpu'])}, {not_applied(s)} not "
@@ -467,16 +473,16 @@ def report(runs: list[dict], core: list[dict], command: str) -> str:
         "work); range → event latency is event receipt minus the send time of the measurement "
         "that confirmed it (`confirmed_stamp`).",
         "",
-        "| tags × cameras | shards | ranges published | applied | rejected (of them stamp settling) | dropped late | "
+        "| tags × cameras | shards | executor | ranges published | applied | rejected (of them stamp settling) | dropped late | "
         "not applied | camera frames (boxes) | fusion_node CPU | keeps up | harness CPU | "
         "sender behind | crossing events / door crossings | range → event p50 / p99 / max |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         cpu = " + ".join(f"{c * 100:.0f} %" for c in r["cpu"])
         lat = r["latencies"]
         lines.append(
-            f"| {r['tags_n']} × {r['cameras']} | {r['shards']} | {r['ranges']} | {r['accepted']} | {r['rejected']} "
+            f"| {r['tags_n']} × {r['cameras']} | {r['shards']} | {r['executor']} | {r['ranges']} | {r['accepted']} | {r['rejected']} "
             f"({r['unsettled']}) | {r['dropped_late']} | {not_applied(r)} | {r['frames']} "
             f"({r['boxes']}) | {cpu} | {'yes' if keeps_up(r) else 'no'} | "
             f"{r['harness_cpu'] * 100:.0f} % | {r['behind']:.2f} s | "
@@ -509,8 +515,8 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, help="sending time, s (default 60)")
     parser.add_argument("--runs", nargs="+", default=[f"{TAGS}x0x1", f"{TAGS}x4x1", f"{TAGS}x4x2",
                                                       f"{2 * TAGS}x4x1", f"{2 * TAGS}x4x2"],
-                        help="runs TAGSxCAMERASxSHARDS (default 150x0x1 150x4x1 150x4x2 300x4x1 "
-                             "300x4x2)")
+                        help="runs TAGSxCAMERASxSHARDS[:EXECUTOR] (fusion_node's executor "
+                             "parameter; default 150x0x1 150x4x1 150x4x2 300x4x1 300x4x2)")
     parser.add_argument("--core", nargs="*", default=[f"{TAGS}x0", f"{TAGS}x1", f"{TAGS}x4",
                                                       f"{2 * TAGS}x4"],
                         help="in-process timings TAGSxCAMERAS (default 150x0 150x1 150x4 300x4)")
@@ -533,9 +539,10 @@ def main() -> int:
         rclpy.init()
         try:
             for run in args.runs:
-                tags, cameras, shards = (int(v) for v in run.split("x"))
+                load, _, executor = run.partition(":")
+                tags, cameras, shards = (int(v) for v in load.split("x"))
                 print(f"run {run} ...", file=sys.stderr, flush=True)
-                runs.append(measure(tags, shards, cameras, seconds, env, out))
+                runs.append(measure(tags, shards, cameras, seconds, env, out, executor))
             for run in args.core:
                 tags, cameras = (int(v) for v in run.split("x"))
                 print(f"in process {run} ...", file=sys.stderr, flush=True)

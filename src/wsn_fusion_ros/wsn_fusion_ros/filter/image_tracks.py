@@ -112,12 +112,26 @@ def shifts(tracks: Sequence[_Track], stamp: float, boxes: Sequence[Box]) -> np.n
     """How far each box is from each track's predicted box (tracks x boxes): the centre distance
     in the track's box heights (its centre moved on at its velocity to `stamp`), infinite where
     the heights differ by more than a factor MAX_HEIGHT_RATIO."""
-    known = np.array([(t.box.u, t.box.v, t.box.height, *t.velocity, t.stamp) for t in tracks]
-                     ).reshape(-1, 6)
-    ahead = stamp - known[:, 5]
-    predicted = np.column_stack([known[:, 0] + known[:, 3] * ahead,
-                                 known[:, 1] + known[:, 4] * ahead, known[:, 2]])
-    return _centre_shifts(predicted, _centres(boxes))
+    return _table_shifts(_track_table(tracks), stamp, _box_table(boxes))
+
+
+def _track_table(tracks: Sequence[_Track]) -> np.ndarray:
+    """Rows (u, v, width, height, u velocity, v velocity, stamp) of the tracks' last boxes."""
+    return np.array([(t.box.u, t.box.v, t.box.width, t.box.height, *t.velocity, t.stamp)
+                     for t in tracks]).reshape(-1, 7)
+
+
+def _box_table(boxes: Sequence[Box]) -> np.ndarray:
+    """Rows (u, v, width, height) of the boxes."""
+    return np.array([(b.u, b.v, b.width, b.height) for b in boxes]).reshape(-1, 4)
+
+
+def _table_shifts(known: np.ndarray, stamp: float, seen: np.ndarray) -> np.ndarray:
+    """shifts of a _track_table's tracks and a _box_table's boxes."""
+    ahead = stamp - known[:, 6]
+    predicted = np.column_stack([known[:, 0] + known[:, 4] * ahead,
+                                 known[:, 1] + known[:, 5] * ahead, known[:, 3]])
+    return _centre_shifts(predicted, seen)
 
 
 def look_costs(tracks: Sequence[_Track], appearance: np.ndarray) -> np.ndarray:
@@ -160,41 +174,40 @@ def doubtful_links(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray
     return doubtful
 
 
-def _met(tracks: Sequence[_Track], near: np.ndarray) -> list[frozenset[int]]:
+def _met(tracks: Sequence[_Track], stamps: np.ndarray, near: np.ndarray
+         ) -> list[frozenset[int]]:
     """Per column of `near` (tracks x boxes: which tracks each box could have continued), the ids
-    of those tracks seen last, on the same frame (empty for a column without any)."""
-    stamps = np.array([t.stamp for t in tracks])
+    of those tracks (last seen at `stamps`) seen last, on the same frame (empty for a column
+    without any)."""
     latest = np.where(near, stamps[:, None], -np.inf).max(axis=0, initial=-np.inf)
     together = near & (stamps[:, None] == latest[None, :])
-    ids = [t.track_id for t in tracks]
-    met: list[list[int]] = [[] for _ in range(near.shape[1])]
-    columns, rows = np.nonzero(together.T)  # (indexing ids per column costs more)
-    for column, row in zip(columns.tolist(), rows.tolist()):
-        met[column].append(ids[row])
-    return [frozenset(column) for column in met]
+    columns, rows = np.nonzero(together.T)  # by column, then row
+    ids = np.array([t.track_id for t in tracks], dtype=np.int64)[rows].tolist()
+    ends = np.cumsum(np.bincount(columns, minlength=near.shape[1])).tolist()
+    return [frozenset(ids[start:end]) for start, end in zip([0, *ends], ends)]
 
 
-def _reshaped(before: Sequence[Box], after: Sequence[Box]) -> np.ndarray:
-    """Whether each box of `after` is more than SHAPE_CHANGE wider, taller, narrower or shorter
-    than the box of `before` it would continue."""
-    ratios = np.array([(a.width / b.width, a.height / b.height) for b, a in zip(before, after)]
-                      ).reshape(-1, 2)
+def _reshaped(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Whether each box of `after` (rows width, height) is more than SHAPE_CHANGE wider, taller,
+    narrower or shorter than the box of `before` it would continue."""
+    ratios = after / before
     return np.any((ratios > SHAPE_CHANGE) | (ratios < 1.0 / SHAPE_CHANGE), axis=1)
 
 
-def _centres(boxes: Sequence[Box]) -> np.ndarray:
-    return np.array([(b.u, b.v, b.height) for b in boxes]).reshape(-1, 3)
-
-
-def _centre_shifts(reference: np.ndarray, seen: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def _centre_shifts(reference: np.ndarray, seen: np.ndarray
+                   ) -> np.ndarray:  # pragma: no cover  (compiled by numba)
     """Centre distances (reference rows x seen rows) in the reference's box heights, infinite
-    where the heights differ by more than a factor MAX_HEIGHT_RATIO; rows are (u, v, height)."""
-    height = reference[:, None, 2]
-    ratio = seen[None, :, 2] / height
-    distance = np.hypot(seen[None, :, 0] - reference[:, None, 0],
-                        seen[None, :, 1] - reference[:, None, 1]) / height
-    return np.where((1.0 / MAX_HEIGHT_RATIO <= ratio) & (ratio <= MAX_HEIGHT_RATIO), distance,
-                    np.inf)
+    where the heights differ by more than a factor MAX_HEIGHT_RATIO; reference rows are (u, v,
+    height), seen rows (u, v, width, height) as _box_table's."""
+    shift = np.full((reference.shape[0], seen.shape[0]), np.inf)
+    for i in range(reference.shape[0]):
+        u, v, height = reference[i, 0], reference[i, 1], reference[i, 2]
+        for j in range(seen.shape[0]):
+            ratio = seen[j, 3] / height
+            if 1.0 / MAX_HEIGHT_RATIO <= ratio <= MAX_HEIGHT_RATIO:
+                shift[i, j] = np.hypot(seen[j, 0] - u, seen[j, 1] - v) / height
+    return shift
 
 
 class BoxTracker:
@@ -213,15 +226,16 @@ class BoxTracker:
         track continues it instead of the track breaking."""
         self.tracks = {k: t for k, t in self.tracks.items() if stamp - t.stamp <= self.max_gap_s}
         live = list(self.tracks.values())
-        cost = shifts(live, stamp, boxes)
+        known, seen = _track_table(live), _box_table(boxes)
+        cost = _table_shifts(known, stamp, seen)
         cost[cost > MAX_SHIFT] = np.inf
         if appearance is not None:
             cost = cost + look_costs(live, appearance)
         rows, columns = linear_sum_assignment(np.minimum(cost, 1e6))
         linked = np.isfinite(cost[rows, columns])
         rows, columns = rows[linked], columns[linked]
-        doubtful = doubtful_links(cost, rows, columns) | _reshaped(
-            [live[row].box for row in rows], [boxes[column] for column in columns])
+        doubtful = doubtful_links(cost, rows, columns) | _reshaped(known[rows, 2:4],
+                                                                   seen[columns, 2:4])
         ids = np.zeros(len(boxes), dtype=int)
         looks = [None] * len(boxes) if appearance is None else list(appearance)
         for row, column in zip(rows[~doubtful], columns[~doubtful]):
@@ -236,7 +250,8 @@ class BoxTracker:
             ids[column] = self._start(stamp, boxes[column], looks[column])
         near = near_doubtful & broken[:, None]
         several = np.flatnonzero(near.sum(axis=0) > 1)  # a meeting needs two tracks at least
-        met = dict(zip(ids[columns[doubtful][several]].tolist(), _met(live, near[:, several])))
+        met = dict(zip(ids[columns[doubtful][several]].tolist(),
+                       _met(live, known[:, 6], near[:, several])))
         return FrameTracks([int(k) for k in ids], frozenset(self.tracks),
                            {k: v for k, v in met.items() if len(v) > 1},
                            {k: t.look for k, t in self.tracks.items() if t.look is not None}, stamp)
@@ -244,9 +259,10 @@ class BoxTracker:
     def _continue(self, track: _Track, stamp: float, box: Box, look: np.ndarray | None) -> None:
         dt = stamp - track.stamp
         if dt > 0.0:
-            measured = ((box.u - track.box.u) / dt, (box.v - track.box.v) / dt)
-            track.velocity = tuple(old + VELOCITY_GAIN * (new - old)
-                                   for old, new in zip(track.velocity, measured))
+            (old_u, old_v), u, v = (track.velocity, (box.u - track.box.u) / dt,
+                                    (box.v - track.box.v) / dt)
+            track.velocity = (old_u + VELOCITY_GAIN * (u - old_u),
+                              old_v + VELOCITY_GAIN * (v - old_v))
         track.box, track.stamp = box, stamp
         if look is not None:
             track.look = look if track.look is None else blend(track.look, look, LOOK_MEMORY)

@@ -605,11 +605,9 @@ def observe_frame_of(trackers: Sequence[TagTracker], frame: FrameBoxes, frame_id
                              frame_id, lever_column), priors
 
     fused, priors = observed(list(trackers), first.errors.lever)
-    guarded = [k for k, t in enumerate(trackers) if t.radio is not None and t.radio.initialised]
-    rows = [-1] * len(trackers)
-    for row, k in enumerate(guarded):
-        rows[k] = row
-    twin_rows = np.array(rows, dtype=np.int64)
+    guarded = [k for k, t in enumerate(trackers) if t.radio is not None and t.radio.x is not None]
+    twin_rows = np.full(len(trackers), -1, dtype=np.int64)
+    twin_rows[guarded] = np.arange(len(guarded))
     twins, twin_priors = (observed([trackers[k].radio for k in guarded], None) if guarded
                           else (None, None))
     return FrameViews(fused, priors, twins, twin_priors, twin_rows)
@@ -832,6 +830,7 @@ def compile_kernels() -> None:
     camera_measurement.compile_kernels(x, P)
     image_tracks.doubtful_links(np.zeros((1, 1)), np.zeros(1, dtype=np.int64),
                                 np.zeros(1, dtype=np.int64))
+    image_tracks.shifts([], 0.0, [])
     registration.compile_kernels()
     camera_rows = (np.zeros(2), np.ones((2, motion.STATE_DIM)), np.eye(2))  # a pixel measurement
     ekf.update(x, P, *camera_rows)
