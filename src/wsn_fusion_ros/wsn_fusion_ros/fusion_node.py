@@ -49,9 +49,6 @@ LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
 # Ranges come in bursts (one read of a transceiver, many tags): a deep best-effort queue keeps a
 # busy node from overwriting them; best effort stays compatible with every publisher.
 RANGES_IN = QoSProfile(depth=200, reliability=QoSReliabilityPolicy.BEST_EFFORT)
-# A busy node must not lose older frames while it works through older ranges: a frame taken
-# ahead of them makes them late. 100 frames hold 2.5 s of four cameras at 10 fps on one topic.
-DETECTIONS_IN = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 # The per-tag topics carry no QoS event handlers: each one costs the executor a waitable on every
 # wait, which matters with dozens of tags (150 tags: two per range subscription were a third of
 # the node's executor time). An incompatible subscriber, or a publisher of another type, is
@@ -171,7 +168,7 @@ class FusionNode(Node):
                                      event_callbacks=QUIET_IN)
         for spec in self.config.cameras:
             self.create_subscription(PointCloud2, f"{spec.name}/detections", self._on_detections,
-                                     DETECTIONS_IN)
+                                     RELIABLE)
             self.create_subscription(CameraInfo, f"{spec.name}/camera_info", self._on_camera_info,
                                      qos_profile_sensor_data)
         if self.config.cameras and self.settings["publish_debug_image"]:
