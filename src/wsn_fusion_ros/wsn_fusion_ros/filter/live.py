@@ -232,7 +232,7 @@ class LiveFusion:
         outputs = []
         if kind == RANGE:
             tag_id, m = payload
-            self.last_applied[tag_id] = max(stamp, self.last_applied.get(tag_id, -math.inf))
+            self._moved(tag_id, stamp)
             for name, trackers in (("wsn", self.wsn), ("fused", self.fused)):  # the twin first
                 estimate = trackers[tag_id].add_range(m)
                 if estimate is not None:
@@ -250,13 +250,14 @@ class LiveFusion:
         outputs = [Output(tag_id, "fused", e) for tag_id, e in updates if e is not None]
         # a frame moves the filters it updated; in paper mode every one (its boxes wait for
         # each tag's next range cycle)
-        self._moved(list(self.fused) if self.config.mode == "paper" else
-                    [o.tag_id for o in outputs], stamp)
+        for tag_id in (self.fused if self.config.mode == "paper" else
+                       [o.tag_id for o in outputs]):
+            self._moved(tag_id, stamp)
         return outputs
 
-    def _moved(self, tags: Sequence[str], stamp: float) -> None:
-        for tag in tags:
-            self.last_applied[tag] = max(stamp, self.last_applied.get(tag, -math.inf))
+    def _moved(self, tag_id: str, stamp: float) -> None:
+        """A measurement at `stamp` moved the tag's filters: older ones are late for it now."""
+        self.last_applied[tag_id] = max(stamp, self.last_applied.get(tag_id, -math.inf))
 
 
 def compile_kernels() -> None:
