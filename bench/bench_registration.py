@@ -45,6 +45,7 @@ from graph_harness import cpu_seconds
 from people_detector.detections import Box, encode, rclpy_types
 from wsn_fusion_ros.filter.camera import CameraModel
 from wsn_fusion_ros.graph_demo import exe, private_ros_env, process
+from wsn_fusion_ros.params import NODE_SCHEMA
 from wsn_fusion_ros.sim.simulate import scenario_params
 from wsn_fusion_ros.sim.scenarios import SCENARIOS
 from wsn_fusion_ros.sim.tram import AISLE_X, DOOR_WIDTH, DOORS_Y
@@ -57,6 +58,7 @@ CAMERAS = ("camera", "door_1", "door_2", "door_3")  # the front camera and three
 BODY_HEIGHT, IMAGE = 1.75, (640, 480)
 KEEPS_UP_CPU = 0.95  # share of a core: a node above it has no headroom left on a busy computer
 SENDER_LATE_S = 1.0  # s: a sender this far behind its schedule did not offer the load
+DEFAULT_EXECUTOR = next(spec.default for spec in NODE_SCHEMA if spec.name == "executor")
 EVENTS_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE,
                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 # cycle phases (fraction of CYCLE_S): platform, walk in, inside, walk out, platform
@@ -256,12 +258,15 @@ class Harness:
 
 def counts(diagnostics: dict[str, DiagnosticArray]) -> dict:
     """Totals over the shards' latest diagnostics: applied ranges, rejections, late drops."""
-    total = {"accepted": 0, "rejected": 0, "unsettled": 0, "dropped_late": 0, "tags": 0}
+    total = {"accepted": 0, "rejected": 0, "unsettled": 0, "dropped_late": 0, "tags": 0,
+             "camera_updates": 0, "out_of_order": 0}
     for msg in diagnostics.values():
         for i, status in enumerate(msg.status):
             values = {kv.key: kv.value for kv in status.values}
             total["accepted"] += int(values.get("ranges", 0))
             total["tags"] += 1
+            total["camera_updates"] += int(values.get("camera_updates", 0))
+            total["out_of_order"] += int(values.get("rejected_detections.out_of_order", 0))
             for key, value in values.items():
                 if key.startswith("rejected_ranges."):
                     node_wide = key.split(".", 1)[1] in ("out_of_limits", "implausible",
@@ -335,7 +340,7 @@ def measure(count: int, shards: int, cameras: int, seconds: float, env: dict, ou
     return {**counts(harness.diagnostics), **harness.published, "cpu": cpu,
             "harness_cpu": harness_cpu, "seconds": seconds, "drain": drain, "behind": harness.behind,
             "events": len(fused), "latencies": latencies, "shards": shards, "tags_n": count,
-            "cameras": cameras, "executor": executor or "default",
+            "cameras": cameras, "executor": executor or DEFAULT_EXECUTOR,
             "crossings": true_crossings(count, *window)}
 
 
@@ -437,7 +442,7 @@ def where_one_node_stops(runs: list[dict]) -> list[str]:
     lines = []
     for r in (r for r in runs if r["shards"] == 1):
         load = f"{r['tags_n']} tags × {r['cameras']} cameras" + (
-            f", executor {r['executor']}" if r["executor"] != "default" else "")
+            f", executor {r['executor']}" if r["executor"] != DEFAULT_EXECUTOR else "")
         verdict = (f"one fusion_node keeps up ({r['cpu'][0]:.0%} of a core)" if keeps_up(r) else
                    f"one fusion_node does not keep up ({r['cpu'][0]:.0%} of a core, "
                    f"{not_applied(r)} ranges not applied)")
@@ -474,9 +479,9 @@ def report(runs: list[dict], core: list[dict], command: str) -> str:
         "that confirmed it (`confirmed_stamp`).",
         "",
         "| tags × cameras | shards | executor | ranges published | applied | rejected (of them stamp settling) | dropped late | "
-        "not applied | camera frames (boxes) | fusion_node CPU | keeps up | harness CPU | "
+        "not applied | camera frames (boxes) | camera updates (frames refused out of order) | fusion_node CPU | keeps up | harness CPU | "
         "sender behind | crossing events / door crossings | range → event p50 / p99 / max |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         cpu = " + ".join(f"{c * 100:.0f} %" for c in r["cpu"])
@@ -484,7 +489,7 @@ def report(runs: list[dict], core: list[dict], command: str) -> str:
         lines.append(
             f"| {r['tags_n']} × {r['cameras']} | {r['shards']} | {r['executor']} | {r['ranges']} | {r['accepted']} | {r['rejected']} "
             f"({r['unsettled']}) | {r['dropped_late']} | {not_applied(r)} | {r['frames']} "
-            f"({r['boxes']}) | {cpu} | {'yes' if keeps_up(r) else 'no'} | "
+            f"({r['boxes']}) | {r['camera_updates']} ({r['out_of_order']}) | {cpu} | {'yes' if keeps_up(r) else 'no'} | "
             f"{r['harness_cpu'] * 100:.0f} % | {r['behind']:.2f} s | "
             f"{r['events']} / {r['crossings']} | {percentile(lat, 50) * 1e3:.0f} / "
             f"{percentile(lat, 99) * 1e3:.0f} / {max(lat, default=float('nan')) * 1e3:.0f} ms |")
@@ -514,9 +519,11 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="20 s instead of 60 s")
     parser.add_argument("--seconds", type=float, help="sending time, s (default 60)")
     parser.add_argument("--runs", nargs="+", default=[f"{TAGS}x0x1", f"{TAGS}x4x1", f"{TAGS}x4x2",
-                                                      f"{2 * TAGS}x4x1", f"{2 * TAGS}x4x2"],
+                                                      f"{2 * TAGS}x4x1", f"{2 * TAGS}x4x2",
+                                                      f"{TAGS}x4x1:single_threaded"],
                         help="runs TAGSxCAMERASxSHARDS[:EXECUTOR] (fusion_node's executor "
-                             "parameter; default 150x0x1 150x4x1 150x4x2 300x4x1 300x4x2)")
+                             "parameter; default 150x0x1 150x4x1 150x4x2 300x4x1 300x4x2 "
+                             "150x4x1:single_threaded)")
     parser.add_argument("--core", nargs="*", default=[f"{TAGS}x0", f"{TAGS}x1", f"{TAGS}x4",
                                                       f"{2 * TAGS}x4"],
                         help="in-process timings TAGSxCAMERAS (default 150x0 150x1 150x4 300x4)")

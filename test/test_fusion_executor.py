@@ -1,5 +1,5 @@
-"""fusion_node's `executor` parameter: rclpy's single-threaded executor (the default) and
-rclpy.experimental's EventsExecutor run the node alike, across processes: ranges in, poses out,
+"""fusion_node's `executor` parameter: rclpy.experimental's EventsExecutor (the default) and
+rclpy's single-threaded executor run the node alike, across processes: ranges in, poses out,
 timers on the sim clock (/clock), a clean exit on Ctrl-C and SIGTERM."""
 import signal
 import time
@@ -25,7 +25,8 @@ TAG = np.array([1.2, 8.0, 1.0])  # where the ranges put the tag, m
 
 
 @pytest.mark.parametrize("executor, stop", [("events", signal.SIGINT), ("events", signal.SIGTERM),
-                                            ("single_threaded", signal.SIGINT)])
+                                            ("single_threaded", signal.SIGINT),
+                                            ("single_threaded", signal.SIGTERM)])
 def test_the_node_runs_on_either_executor_with_sim_time_and_stops_cleanly(executor, stop,
                                                                           tmp_path):
     anchors = build_config(load_params_file(PARAMS)).anchors

@@ -278,3 +278,67 @@ def test_a_camera_frame_holds_back_only_the_tags_it_updated():
                                      np.zeros((1, 3))), start=1)]
     assert live.counts["rejected_detections.invalid_appearance"] == 3
     assert all([o.tag_id for o in outputs] == ["tag_1"] for outputs in used)  # boxes still used
+
+
+def _camera_live(frame_wait: float):
+    """One tag seen by one camera, started on ranges stamped as they arrive (reorder window
+    0.05 s); returns the fusion, a function adding a range of the tag's true position, the
+    tag's box, and the stamp after the last range."""
+    anchors = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0],
+               "anchors.c": [0.0, 8.0, 2.0], "anchors.d": [4.0, 8.0, 2.0]}
+    camera = {"camera.position": [2.0, -1.0, 1.0], "camera.measurement": "pixel",
+              "camera.orientation": [0.7071068, 0.0, 0.0, -0.7071068],
+              "camera.box_centre_height": 1.0}
+    config = build_config({**anchors, **camera, "start_ranges": 4})
+    cameras = camera_models(config, {})
+    live = LiveFusion(config, cameras, reorder_window=0.05, time_jump=1.0, frame_wait=frame_wait)
+    tag, points = np.array([2.0, 5.0, 1.0]), {n.split(".")[1]: np.array(p) for n, p in anchors.items()}
+
+    def range_at(stamp, arrival, k):
+        anchor = "abcd"[k % 4]
+        distance = float(np.linalg.norm(tag - points[anchor]))
+        return live.add_range("tag_1", RangeMeasurement(stamp, anchor, distance, 0.01), arrival)
+
+    model = cameras["camera_optical"]
+    pixel, lam = model.project(tag)
+    box = Box(*model.distort(pixel), 0.4 * 500 * 1.75 / lam, 500 * 1.75 / lam, 0.9)
+    for k in range(4 * SETTLE_MESSAGES):
+        range_at(100.0 + 0.05 * k, 100.0 + 0.05 * k, k)
+        live.add_detections(100.0 + 0.05 * k, [], 100.0 + 0.05 * k, "camera_optical")  # settles
+    live.flush(100.005 + 0.05 * 4 * SETTLE_MESSAGES)
+    assert live.fused["tag_1"].initialised
+    return live, range_at, box, 100.0 + 0.05 * 4 * SETTLE_MESSAGES
+
+
+@pytest.mark.parametrize("frame_wait", [0.0, 0.2])
+def test_a_frame_waits_for_the_ranges_stamped_before_it(frame_wait):
+    """A node working through a backlog takes a frame that DDS kept (its camera's newest) before
+    older ranges: with frame_wait the frame waits for a range stamped after it, so the ranges
+    stamped before it are applied in order; without, the frame moves the tag and they are late."""
+    live, range_at, box, t = _camera_live(frame_wait)
+    frame_stamp, arrival = t + 0.12, t + 0.01
+    assert live.add_detections(frame_stamp, [box], arrival, "camera_optical") == []
+    outputs = live.flush(arrival + 0.06)  # the frame has waited the reorder window
+    for k, stamp in enumerate((t, t + 0.05, t + 0.1, t + 0.15)):  # the backlog comes in
+        outputs += range_at(stamp, arrival + 0.07 + 0.02 * k, k)
+    outputs += live.flush(math.inf)
+    fused = [o.estimate.stamp for o in outputs if o.filter == "fused"]
+    if frame_wait:
+        assert live.counts["dropped_late"] == 0 and fused == sorted(fused)
+        assert frame_stamp in fused and live.fused["tag_1"].counts["camera_updates"] == 1
+    else:
+        assert live.counts["dropped_late"] == 3  # the ranges stamped before the frame
+
+
+def test_a_frame_far_ahead_of_coming_ranges_is_shed_but_not_while_the_radio_is_silent():
+    """A frame more than frame_wait ahead of the ranges while they keep coming means the node is
+    behind: it is shed (counted) so that the node catches up with the radio. With the radio
+    silent, frames are used as before, without waiting."""
+    live, range_at, box, t = _camera_live(0.2)
+    assert live.add_detections(t + 0.3, [box], t + 0.01, "camera_optical") == []
+    assert live.counts["rejected_detections.ahead_of_ranges"] == 1
+    assert live.flush(t + 0.1) == [] and not live._queue
+    outputs = live.add_detections(t + 0.5, [box], t + 0.5, "camera_optical")
+    outputs += live.flush(t + 0.56)  # the window, and no range has come for 0.2 s: no wait
+    assert [o.estimate.stamp for o in outputs] == [t + 0.5]
+    assert live.counts["rejected_detections.ahead_of_ranges"] == 1

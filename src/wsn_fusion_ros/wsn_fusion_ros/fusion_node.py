@@ -96,7 +96,7 @@ class FusionNode(Node):
         compile_kernels()  # before any subscription exists
         self.cameras = camera_models(self.config, {})
         self.fusion = LiveFusion(self.config, self.cameras, self.settings["reorder_window"],
-                                 self.settings["time_jump"])
+                                 self.settings["time_jump"], self.settings["frame_wait"])
         self.counts: Counter[str] = Counter()
         self.last_range: dict[str, float] = {}
         self.last_detection: float | None = None

@@ -290,6 +290,10 @@ SCHEMA: tuple[ParamSpec, ...] = (
 NODE_SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "
               "applied in stamp order; 0 applies each on arrival", _non_negative, unit="s"),
+    ParamSpec("frame_wait", float, 0.2, "fusion_node: a camera frame past the reorder window "
+              "waits at most this long (s), while ranges keep coming, for a range stamped at or "
+              "after it, so that a node working through a backlog of ranges does not apply a "
+              "newer frame first and drop them as late (0: off)", _non_negative, unit="s"),
     ParamSpec("time_jump", float, 1.0, "fusion_node: the node's clock going back by more than "
               "this (s) resets the filters (a looped bag's /clock, a clock reset)", _positive, unit="s"),
     ParamSpec("sensor_timeout", float, 1.0, "fusion_node: with no range for this long (s) the "
@@ -302,9 +306,9 @@ NODE_SCHEMA: tuple[ParamSpec, ...] = (
               "in the published covariance, m", _positive, unit="m"),
     ParamSpec("publish_debug_image", bool, False, "fusion_node: overlay the projected predicted tag "
               "position on camera/image_raw as camera/debug_image (Fig. 4a)"),
-    ParamSpec("executor", str, "single_threaded", "fusion_node: rclpy executor, single_threaded "
-              "(rclpy's) or events (rclpy.experimental's EventsExecutor, in C++: less CPU per "
-              "message, but an overloaded node drops many more ranges as late)",
+    ParamSpec("executor", str, "events", "fusion_node: rclpy executor, events "
+              "(rclpy.experimental's EventsExecutor, in C++: a third of the CPU per message, and "
+              "messages taken in arrival order) or single_threaded (rclpy's)",
               _one_of(("events", "single_threaded"))),
 )
 # parameters whose names the user chooses (<...>); fusion_node takes them from the overrides

@@ -60,9 +60,10 @@ class LiveFusion:
     """Fused and WSN-only trackers per tag, fed through one reorder window."""
 
     def __init__(self, config: FusionConfig, cameras: dict[str, CameraModel] | None,
-                 reorder_window: float, time_jump: float) -> None:
+                 reorder_window: float, time_jump: float, frame_wait: float = 0.0) -> None:
         self.config = config
         self.reorder_window = reorder_window
+        self.frame_wait = frame_wait
         self.time_jump = time_jump
         wsn_config = dataclasses.replace(config, camera=None)
         self.wsn = {tag: TagTracker(wsn_config, None) for tag in config.tag_ids}
@@ -83,6 +84,8 @@ class LiveFusion:
         self.last_applied: dict[str, float] = {}  # per tag: the newest stamp that moved its filter
         self.last_frame: dict[str, float] = {}  # per camera: the stamp of its newest frame applied
         self.last_clock: float | None = None
+        self.newest_range = -math.inf  # the newest stamp of a range queued, any tag
+        self.range_arrived = -math.inf  # when a range was last queued (arrival clock)
         # passenger registration of every tag, fused and WSN-only (None without zones)
         self.registration = (Registration(config.registration, config.tag_ids)
                              if config.registration else None)
@@ -150,9 +153,27 @@ class LiveFusion:
     def flush(self, now: float) -> list[Output]:
         """Apply every queued measurement that has waited the reorder window (arrival clock)."""
         outputs = []
-        while self._queue and now - self._queue[0][3] >= self.reorder_window:
+        while (self._queue and now - self._queue[0][3] >= self.reorder_window
+               and not self._waits_for_ranges(self._queue[0], now)):
             outputs += self._apply(*_pop(self._queue))
         return outputs
+
+    def _ahead_of_ranges(self, stamp: float, arrival: float) -> bool:
+        """Whether a frame comes more than `frame_wait` s (stamp time) ahead of the ranges while
+        they keep coming: the node is working through a backlog (more load than it can take),
+        and a frame, the costliest measurement, is shed so that it catches up with the radio."""
+        return (arrival - self.range_arrived < self.frame_wait
+                and stamp - self.newest_range > self.frame_wait)
+
+    def _waits_for_ranges(self, entry: tuple, now: float) -> bool:
+        """A frame waits, at most `frame_wait` s of arrival time and while ranges keep coming,
+        until a range stamped at or after it has come: a node working through a backlog of
+        ranges then takes a frame that DDS kept while it overwrote the older ones (the newest
+        of a camera's queue) after the ranges stamped before it, not before them, which would
+        make them late for every tag the frame moved."""
+        stamp, kind, _, arrival, _ = entry
+        return (kind == DETECTIONS and stamp > self.newest_range
+                and now - arrival < self.frame_wait and now - self.range_arrived < self.frame_wait)
 
     def _add(self, stamp: float, kind: int, payload: object, arrival: float,
              clock: float | None, source: str) -> list[Output]:
@@ -171,6 +192,11 @@ class LiveFusion:
         if self._late(stamp, kind, payload):
             self.counts["dropped_late"] += 1
             return []
+        if kind == DETECTIONS and self._ahead_of_ranges(stamp, arrival):
+            self.counts["rejected_detections.ahead_of_ranges"] += 1
+            return []
+        if kind == RANGE:
+            self.newest_range, self.range_arrived = max(self.newest_range, stamp), arrival
         if self.reorder_window <= 0.0 and not self._queue:  # nothing to wait for (evaluate)
             return self._apply(stamp, kind, payload)
         heapq.heappush(self._queue, (stamp, kind, next(self._order), arrival, payload))
@@ -191,6 +217,7 @@ class LiveFusion:
         for fit in self.standing.values():
             fit.reset()
         self.last_applied, self.last_frame, self.last_clock = {}, {}, None
+        self.newest_range, self.range_arrived = -math.inf, -math.inf
 
     def _restart_tag(self, tag_id: str) -> None:
         """Forget one tag's filters and queued ranges (its range source jumped)."""
