@@ -2,7 +2,9 @@
 
 Measurements arrive from the network out of stamp order now and then. They wait in a short
 window (seconds of arrival time) and are applied in stamp order, ranges before detections on equal
-stamps, exactly as `evaluate` applies a bag (evaluate runs this class too). With several tags in
+stamps, exactly as `evaluate` applies a bag (evaluate runs this class too). A camera frame also
+waits (at most `frame_wait`) for a range stamped after it, and one far ahead of the ranges, which
+means the node is behind, is shed. With several tags in
 sequential mode the boxes of a frame are shared out by association.assign_detections. One older
 than what was already applied to its tag (a frame: to every tag) is dropped and counted; ranges
 of other tags do not make it late. Before that, each stamp is judged against
