@@ -342,3 +342,12 @@ def test_a_frame_far_ahead_of_coming_ranges_is_shed_but_not_while_the_radio_is_s
     outputs += live.flush(t + 0.56)  # the window, and no range has come for 0.2 s: no wait
     assert [o.estimate.stamp for o in outputs] == [t + 0.5]
     assert live.counts["rejected_detections.ahead_of_ranges"] == 1
+
+
+def test_a_waiting_frame_is_used_once_the_ranges_stop():
+    """A frame waits for a range stamped after it only while ranges keep coming: when none has
+    come for frame_wait, it is applied."""
+    live, _, box, t = _camera_live(0.2)
+    assert live.add_detections(t + 0.05, [box], t + 0.06, "camera_optical") == []
+    assert live.flush(t + 0.14) == []  # waited the window; the last range came 0.19 s ago
+    assert [o.estimate.stamp for o in live.flush(t + 0.16) if o.filter == "fused"] == [t + 0.05]

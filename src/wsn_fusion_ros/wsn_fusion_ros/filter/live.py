@@ -2,9 +2,9 @@
 
 Measurements arrive from the network out of stamp order now and then. They wait in a short
 window (seconds of arrival time) and are applied in stamp order, ranges before detections on equal
-stamps, exactly as `evaluate` applies a bag (evaluate runs this class too). A camera frame also
-waits (at most `frame_wait`) for a range stamped after it, and one far ahead of the ranges, which
-means the node is behind, is shed. With several tags in
+stamps, exactly as `evaluate` applies a bag (evaluate runs this class too). While ranges keep
+coming, a camera frame also waits for a range stamped after it, and one more than `frame_wait`
+ahead of them, which means the node is behind, is shed. With several tags in
 sequential mode the boxes of a frame are shared out by association.assign_detections. One older
 than what was already applied to its tag (a frame: to every tag) is dropped and counted; ranges
 of other tags do not make it late. Before that, each stamp is judged against
@@ -168,14 +168,14 @@ class LiveFusion:
                 and stamp - self.newest_range > self.frame_wait)
 
     def _waits_for_ranges(self, entry: tuple, now: float) -> bool:
-        """A frame waits, at most `frame_wait` s of arrival time and while ranges keep coming,
-        until a range stamped at or after it has come: a node working through a backlog of
-        ranges then takes a frame that DDS kept while it overwrote the older ones (the newest
-        of a camera's queue) after the ranges stamped before it, not before them, which would
-        make them late for every tag the frame moved."""
-        stamp, kind, _, arrival, _ = entry
+        """A frame waits, while ranges keep coming (the last one less than `frame_wait` s of
+        arrival time ago), until a range stamped at or after it has come: a node working through
+        a backlog of ranges then takes a frame that DDS kept while it overwrote the older ones
+        (the newest of a camera's queue) after the ranges stamped before it, not before them,
+        which would make them late for every tag the frame moved."""
+        stamp, kind = entry[0], entry[1]
         return (kind == DETECTIONS and stamp > self.newest_range
-                and now - arrival < self.frame_wait and now - self.range_arrived < self.frame_wait)
+                and now - self.range_arrived < self.frame_wait)
 
     def _add(self, stamp: float, kind: int, payload: object, arrival: float,
              clock: float | None, source: str) -> list[Output]:
