@@ -1,6 +1,7 @@
 """fusion_node's `executor` parameter: rclpy.experimental's EventsExecutor (the default) and
 rclpy's single-threaded executor run the node alike, across processes: ranges in, poses out,
-timers on the sim clock (/clock), a clean exit on Ctrl-C and SIGTERM."""
+timers on the sim clock (/clock), its parameter service refusing a change, a clean exit on Ctrl-C
+and SIGTERM."""
 import signal
 import time
 from pathlib import Path
@@ -13,6 +14,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Range
 
@@ -60,6 +63,7 @@ def test_the_node_runs_on_either_executor_with_sim_time_and_stops_cleanly(execut
                 end = time.monotonic() + 0.05
                 while time.monotonic() < end:
                     spinner.spin_once(timeout_sec=0.01)
+            refused = _set_parameter(peer, spinner, "mode", "paper")
             node.send_signal(stop)
             assert node.wait(timeout=10) == 0
     finally:
@@ -68,3 +72,18 @@ def test_the_node_runs_on_either_executor_with_sim_time_and_stops_cleanly(execut
     stamps = [d.header.stamp.sec + d.header.stamp.nanosec * 1e-9 for d in diagnostics]
     assert len(stamps) >= 5 and all(START_S <= s <= START_S + 3.0 for s in stamps)  # sim time
     assert poses and abs(poses[-1].pose.pose.position.y - TAG[1]) < 0.3
+    assert not refused.successful and refused.reason.startswith("mode: fusion_node applies")
+
+
+def _set_parameter(peer, spinner, name: str, value: str):
+    """The node's answer to a parameter change through its service (as `ros2 param set`)."""
+    client = peer.create_client(SetParameters, "/fusion_node/set_parameters")
+    end = time.monotonic() + 10.0
+    while not client.service_is_ready() and time.monotonic() < end:
+        spinner.spin_once(timeout_sec=0.05)
+    change = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                       string_value=value))
+    future = client.call_async(SetParameters.Request(parameters=[change]))
+    while not future.done() and time.monotonic() < end:
+        spinner.spin_once(timeout_sec=0.05)
+    return future.result().results[0]
