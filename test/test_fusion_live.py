@@ -351,3 +351,15 @@ def test_a_waiting_frame_is_used_once_the_ranges_stop():
     assert live.add_detections(t + 0.05, [box], t + 0.06, "camera_optical") == []
     assert live.flush(t + 0.14) == []  # waited the window; the last range came 0.19 s ago
     assert [o.estimate.stamp for o in live.flush(t + 0.16) if o.filter == "fused"] == [t + 0.05]
+
+
+def test_a_bag_replayed_fast_keeps_its_frames_through_a_radio_gap():
+    """Whether ranges keep coming is judged by the node's clock (a replayed bag's /clock), so a
+    bag played 6x faster than real time keeps the frames of a radio gap: 0.5 s of data without
+    ranges is 0.08 s of wall time."""
+    live, _, box, t = _camera_live(0.2)
+    wall = t + 0.5 / 6.0
+    assert live.add_detections(t + 0.5, [box], wall, "camera_optical", clock=t + 0.5) == []
+    assert live.counts["rejected_detections.ahead_of_ranges"] == 0
+    outputs = live.flush(wall + 0.06, clock=t + 0.5 + 6.0 * 0.06)
+    assert [o.estimate.stamp for o in outputs if o.filter == "fused"] == [t + 0.5]

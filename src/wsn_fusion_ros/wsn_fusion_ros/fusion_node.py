@@ -228,7 +228,7 @@ class FusionNode(Node):
         self.debug_pub.publish(Image(header=msg.header, **bgr_to_image_fields(frame)))
 
     def _flush(self) -> None:
-        self._publish(self.fusion.flush(time.monotonic()))
+        self._publish(self.fusion.flush(time.monotonic(), self._ros_time()))
 
     def _publish(self, outputs: list[Output]) -> None:
         for output in outputs:

@@ -87,7 +87,7 @@ class LiveFusion:
         self.last_frame: dict[str, float] = {}  # per camera: the stamp of its newest frame applied
         self.last_clock: float | None = None
         self.newest_range = -math.inf  # the newest stamp of a range queued, any tag
-        self.range_arrived = -math.inf  # when a range was last queued (arrival clock)
+        self.range_clock = -math.inf  # the node's clock when a range was last queued
         # passenger registration of every tag, fused and WSN-only (None without zones)
         self.registration = (Registration(config.registration, config.tag_ids)
                              if config.registration else None)
@@ -152,30 +152,33 @@ class LiveFusion:
         return self._add(stamp, DETECTIONS, (frame_id, valid, appearance), arrival, clock,
                          detections_source(frame_id))
 
-    def flush(self, now: float) -> list[Output]:
-        """Apply every queued measurement that has waited the reorder window (arrival clock)."""
+    def flush(self, now: float, clock: float | None = None) -> list[Output]:
+        """Apply every queued measurement that has waited the reorder window (`now`: arrival
+        clock; `clock`: the node's, default `now`)."""
+        clock = now if clock is None else clock
         outputs = []
         while (self._queue and now - self._queue[0][3] >= self.reorder_window
-               and not self._waits_for_ranges(self._queue[0], now)):
+               and not self._waits_for_ranges(self._queue[0], clock)):
             outputs += self._apply(*_pop(self._queue))
         return outputs
 
-    def _ahead_of_ranges(self, stamp: float, arrival: float) -> bool:
+    def _ahead_of_ranges(self, stamp: float, clock: float) -> bool:
         """Whether a frame comes more than `frame_wait` s (stamp time) ahead of the ranges while
-        they keep coming: the node is working through a backlog (more load than it can take),
-        and a frame, the costliest measurement, is shed so that it catches up with the radio."""
-        return (arrival - self.range_arrived < self.frame_wait
+        they keep coming (by the node's clock, which runs at a replayed bag's rate): the node is
+        working through a backlog (more load than it can take), and a frame, the costliest
+        measurement, is shed so that it catches up with the radio."""
+        return (clock - self.range_clock < self.frame_wait
                 and stamp - self.newest_range > self.frame_wait)
 
-    def _waits_for_ranges(self, entry: tuple, now: float) -> bool:
-        """A frame waits, while ranges keep coming (the last one less than `frame_wait` s of
-        arrival time ago), until a range stamped at or after it has come: a node working through
+    def _waits_for_ranges(self, entry: tuple, clock: float) -> bool:
+        """A frame waits, while ranges keep coming (the last one less than `frame_wait` s ago by
+        the node's clock), until a range stamped at or after it has come: a node working through
         a backlog of ranges then takes a frame that DDS kept while it overwrote the older ones
         (the newest of a camera's queue) after the ranges stamped before it, not before them,
         which would make them late for every tag the frame moved."""
         stamp, kind = entry[0], entry[1]
         return (kind == DETECTIONS and stamp > self.newest_range
-                and now - self.range_arrived < self.frame_wait)
+                and clock - self.range_clock < self.frame_wait)
 
     def _add(self, stamp: float, kind: int, payload: object, arrival: float,
              clock: float | None, source: str) -> list[Output]:
@@ -194,15 +197,15 @@ class LiveFusion:
         if self._late(stamp, kind, payload):
             self.counts["dropped_late"] += 1
             return []
-        if kind == DETECTIONS and self._ahead_of_ranges(stamp, arrival):
+        if kind == DETECTIONS and self._ahead_of_ranges(stamp, now):
             self.counts["rejected_detections.ahead_of_ranges"] += 1
             return []
         if kind == RANGE:
-            self.newest_range, self.range_arrived = max(self.newest_range, stamp), arrival
+            self.newest_range, self.range_clock = max(self.newest_range, stamp), now
         if self.reorder_window <= 0.0 and not self._queue:  # nothing to wait for (evaluate)
             return self._apply(stamp, kind, payload)
         heapq.heappush(self._queue, (stamp, kind, next(self._order), arrival, payload))
-        return self.flush(arrival)
+        return self.flush(arrival, now)
 
     def _reset(self) -> None:
         self.counts["time_jump_resets"] += 1
@@ -219,7 +222,7 @@ class LiveFusion:
         for fit in self.standing.values():
             fit.reset()
         self.last_applied, self.last_frame, self.last_clock = {}, {}, None
-        self.newest_range, self.range_arrived = -math.inf, -math.inf
+        self.newest_range, self.range_clock = -math.inf, -math.inf
 
     def _restart_tag(self, tag_id: str) -> None:
         """Forget one tag's filters and queued ranges (its range source jumped)."""
