@@ -112,8 +112,8 @@ def main() -> None:
         lines.append(f"| {kind} | {messages} ({offered}) | {cpu / SECONDS:.0%} | "
                      f"{cpu / max(messages, 1) * 1e6:.0f} µs |")
     ratio = best["single_threaded"][0] / best["events"][0]
-    lines += ["", f"rclpy's single-threaded executor (fusion_node's default) spends {ratio:.1f}× "
-              "the CPU of the EventsExecutor on receiving alone."]
+    lines += ["", f"rclpy's single-threaded executor spends {ratio:.1f}× the CPU of the "
+              "EventsExecutor (fusion_node's default) on receiving alone."]
     print("\n".join(lines))
 
 

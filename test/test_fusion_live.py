@@ -238,28 +238,39 @@ def test_a_late_range_waits_only_for_its_own_tag():
     assert live.counts["dropped_late"] == 1  # only the one older than its own tag's newest
 
 
+FOUR_ANCHORS = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0],
+                "anchors.c": [0.0, 8.0, 2.0], "anchors.d": [4.0, 8.0, 2.0]}
+SIDE_CAMERA = {"camera.position": [2.0, -1.0, 1.0], "camera.measurement": "pixel",
+               "camera.orientation": [0.7071068, 0.0, 0.0, -0.7071068],
+               "camera.box_centre_height": 1.0}
+
+
+def _anchor_points() -> dict:
+    return {name.split(".")[1]: np.array(p) for name, p in FOUR_ANCHORS.items()}
+
+
+def _person_box(model, tag: np.ndarray) -> Box:
+    """The box of a person 1.75 m tall carrying the tag, as the camera `model` sees it."""
+    pixel, lam = model.project(tag)
+    return Box(*model.distort(pixel), 0.4 * 500 * 1.75 / lam, 500 * 1.75 / lam, 0.9)
+
+
 def test_a_camera_frame_holds_back_only_the_tags_it_updated():
     """A range stamped before a camera frame is still applied when that frame did not update its
     tag (a detector's boxes need not cost the other tags their ranges); a frame older than its
     camera's last one is late."""
-    anchors = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0],
-               "anchors.c": [0.0, 8.0, 2.0], "anchors.d": [4.0, 8.0, 2.0]}
-    camera = {"camera.position": [2.0, -1.0, 1.0], "camera.measurement": "pixel",
-              "camera.orientation": [0.7071068, 0.0, 0.0, -0.7071068],
-              "camera.box_centre_height": 1.0}
-    config = build_config({**anchors, **camera, "tag_ids": ["tag_1", "tag_2"], "start_ranges": 4})
+    config = build_config({**FOUR_ANCHORS, **SIDE_CAMERA, "tag_ids": ["tag_1", "tag_2"],
+                           "start_ranges": 4})
     cameras = camera_models(config, {})
     live = LiveFusion(config, cameras, reorder_window=0.0, time_jump=1.0)
     where = {"tag_1": np.array([2.0, 5.0, 1.0]), "tag_2": np.array([0.5, 1.5, 1.0])}
-    points = {name.split(".")[1]: np.array(p) for name, p in anchors.items()}
+    points = _anchor_points()
 
     def range_of(tag, stamp, anchor):
         distance = float(np.linalg.norm(where[tag] - points[anchor]))
         return live.add_range(tag, RangeMeasurement(stamp, anchor, distance, 0.01), stamp)
 
-    model = cameras["camera_optical"]
-    pixel, lam = model.project(where["tag_1"])
-    box = Box(*model.distort(pixel), 0.4 * 500 * 1.75 / lam, 500 * 1.75 / lam, 0.9)
+    box = _person_box(cameras["camera_optical"], where["tag_1"])
     for k in range(3 * SETTLE_MESSAGES):
         t = 100.0 + 0.1 * k
         for tag in where:
@@ -284,24 +295,17 @@ def _camera_live(frame_wait: float):
     """One tag seen by one camera, started on ranges stamped as they arrive (reorder window
     0.05 s); returns the fusion, a function adding a range of the tag's true position, the
     tag's box, and the stamp after the last range."""
-    anchors = {"anchors.a": [0.0, 0.0, 2.0], "anchors.b": [4.0, 0.0, 2.0],
-               "anchors.c": [0.0, 8.0, 2.0], "anchors.d": [4.0, 8.0, 2.0]}
-    camera = {"camera.position": [2.0, -1.0, 1.0], "camera.measurement": "pixel",
-              "camera.orientation": [0.7071068, 0.0, 0.0, -0.7071068],
-              "camera.box_centre_height": 1.0}
-    config = build_config({**anchors, **camera, "start_ranges": 4})
+    config = build_config({**FOUR_ANCHORS, **SIDE_CAMERA, "start_ranges": 4})
     cameras = camera_models(config, {})
     live = LiveFusion(config, cameras, reorder_window=0.05, time_jump=1.0, frame_wait=frame_wait)
-    tag, points = np.array([2.0, 5.0, 1.0]), {n.split(".")[1]: np.array(p) for n, p in anchors.items()}
+    tag, points = np.array([2.0, 5.0, 1.0]), _anchor_points()
 
     def range_at(stamp, arrival, k):
         anchor = "abcd"[k % 4]
         distance = float(np.linalg.norm(tag - points[anchor]))
         return live.add_range("tag_1", RangeMeasurement(stamp, anchor, distance, 0.01), arrival)
 
-    model = cameras["camera_optical"]
-    pixel, lam = model.project(tag)
-    box = Box(*model.distort(pixel), 0.4 * 500 * 1.75 / lam, 500 * 1.75 / lam, 0.9)
+    box = _person_box(cameras["camera_optical"], tag)
     for k in range(4 * SETTLE_MESSAGES):
         range_at(100.0 + 0.05 * k, 100.0 + 0.05 * k, k)
         live.add_detections(100.0 + 0.05 * k, [], 100.0 + 0.05 * k, "camera_optical")  # settles

@@ -291,10 +291,10 @@ NODE_SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("reorder_window", float, 0.05, "fusion_node: measurements wait this long (s) to be "
               "applied in stamp order; 0 applies each on arrival", _non_negative, unit="s"),
     ParamSpec("frame_wait", float, 0.2, "fusion_node: while ranges keep coming (the last one "
-              "less than this long ago by the node's clock, s), a camera frame past the reorder window waits for a "
-              "range stamped at or after it, so that a node working through a backlog of ranges "
-              "does not apply a newer frame first and drop them as late; a frame more than this "
-              "ahead of them is shed (0: off)", _non_negative, unit="s"),
+              "less than this long ago by the node's clock, s), a camera frame past the reorder "
+              "window waits for a range stamped at or after it, so that a node working through a "
+              "backlog of ranges does not apply a newer frame first and drop them as late; a "
+              "frame more than this ahead of them is shed (0: off)", _non_negative, unit="s"),
     ParamSpec("time_jump", float, 1.0, "fusion_node: the node's clock going back by more than "
               "this (s) resets the filters (a looped bag's /clock, a clock reset)", _positive, unit="s"),
     ParamSpec("sensor_timeout", float, 1.0, "fusion_node: with no range for this long (s) the "

@@ -167,8 +167,7 @@ class LiveFusion:
         they keep coming (by the node's clock, which runs at a replayed bag's rate): the node is
         working through a backlog (more load than it can take), and a frame, the costliest
         measurement, is shed so that it catches up with the radio."""
-        return (clock - self.range_clock < self.frame_wait
-                and stamp - self.newest_range > self.frame_wait)
+        return self._ranges_coming(clock) and stamp - self.newest_range > self.frame_wait
 
     def _waits_for_ranges(self, entry: tuple, clock: float) -> bool:
         """A frame waits, while ranges keep coming (the last one less than `frame_wait` s ago by
@@ -177,8 +176,11 @@ class LiveFusion:
         (the newest of a camera's queue) after the ranges stamped before it, not before them,
         which would make them late for every tag the frame moved."""
         stamp, kind = entry[0], entry[1]
-        return (kind == DETECTIONS and stamp > self.newest_range
-                and clock - self.range_clock < self.frame_wait)
+        return kind == DETECTIONS and stamp > self.newest_range and self._ranges_coming(clock)
+
+    def _ranges_coming(self, clock: float) -> bool:
+        """Whether a range came less than `frame_wait` s ago by the node's clock."""
+        return clock - self.range_clock < self.frame_wait
 
     def _add(self, stamp: float, kind: int, payload: object, arrival: float,
              clock: float | None, source: str) -> list[Output]:
