@@ -398,7 +398,10 @@ class TrackBinding:
                                                                                look)
 
     def _agrees(self) -> bool:
-        return self.evidence_limit <= 0.0 or float(np.mean(self._evidence)) <= self.evidence_limit
+        if self.evidence_limit <= 0.0:
+            return True
+        evidence = self._evidence  # np.mean's sum and division, without its wrapper
+        return float(np.add.reduce(np.array(evidence))) / len(evidence) <= self.evidence_limit
 
     def _start_streak(self, track: int | None) -> None:
         self._streak_track, self._streak = track, 0

@@ -13,7 +13,6 @@ filters start again when the node's clock goes back.
 """
 from __future__ import annotations
 
-import statistics
 from collections import deque
 
 ACCEPTED, FUTURE, STALE, JUMPED = "accepted", "stamp_future", "stamp_stale", "source_jumped"
@@ -30,8 +29,12 @@ class SourceClock:
 
     @property
     def offset(self) -> float:
-        """Median of `now - stamp` over the latest messages, accepted or not."""
-        return statistics.median(self.offsets)
+        """Median of `now - stamp` over the latest messages, accepted or not (as
+        statistics.median: the mean of the middle two of an even count; inline, as every
+        message asks)."""
+        ordered = sorted(self.offsets)
+        middle = len(ordered) // 2
+        return ordered[middle] if len(ordered) % 2 else (ordered[middle - 1] + ordered[middle]) / 2
 
 
 class StampPolicy:

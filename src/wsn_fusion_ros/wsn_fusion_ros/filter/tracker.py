@@ -665,9 +665,12 @@ def _predicted_together(filters: Sequence[TagTracker], stamp: float) -> Priors:
         states = np.ascontiguousarray(first.x[None])
         covariances = np.ascontiguousarray(first.P[None])
         noises = np.ascontiguousarray(first.errors.noise[None])
-    else:  # np.array stacks in C; np.stack in Python
-        states, covariances = np.array([f.x for f in filters]), np.array([f.P for f in filters])
-        noises = np.array([f.errors.noise for f in filters])
+    else:  # concatenated and reshaped: np.array of a list of arrays costs more
+        count, size = len(filters), first.x.shape[0]
+        states = np.concatenate([f.x for f in filters]).reshape(count, size)
+        covariances = np.concatenate([f.P for f in filters]).reshape(count, size, size)
+        noises = np.concatenate([f.errors.noise for f in filters]).reshape(
+            count, first.errors.noise.shape[0])
     return Priors(*motion.predict_each(np.array([f.stamp for f in filters]), states, covariances,
                                        stamp, first.config.process_noise_q, first.errors.decay,
                                        noises))
