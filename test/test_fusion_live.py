@@ -11,7 +11,7 @@ from people_detector.detections import Box
 from wsn_fusion_ros.evaluation import camera_models, load_bag, run_fusion
 from wsn_fusion_ros.filter.live import LiveFusion
 from wsn_fusion_ros.params import build_config, load_params_file
-from wsn_fusion_ros.filter.stamps import SETTLE_MESSAGES
+from wsn_fusion_ros.filter.stamps import SETTLE_MESSAGES, SourceClock
 from wsn_fusion_ros.filter.tracker import RangeMeasurement, TagTracker
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -97,6 +97,17 @@ def test_a_steady_clock_offset_is_learned_and_reported_not_rejected():
     assert set(k for k in live.counts if k.startswith("rejected")) == {
         "rejected_ranges.stamp_unsettled"}
     assert live.counts["time_jump_resets"] == 0
+
+
+def test_a_source_offset_is_the_median_of_its_latest_messages():
+    clock = SourceClock(window=4)
+    for offset in (5.0, 1.0, 3.0):
+        clock.offsets.append(offset)
+    assert clock.offset == 3.0  # odd count: the middle one
+    clock.offsets.append(2.0)
+    assert clock.offset == 2.5  # even count: the mean of the middle two
+    clock.offsets.append(100.0)  # the window drops the oldest (5.0); one outlier cannot move it
+    assert clock.offset == 2.5
 
 
 def test_a_new_sources_first_message_cannot_set_its_clock():
