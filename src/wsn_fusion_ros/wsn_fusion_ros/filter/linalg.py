@@ -9,11 +9,13 @@ from numba import njit
 
 @njit(cache=True)
 def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """A @ B."""
+    """A @ B; a zero of A adds nothing to the sums and is skipped (I - K H is mostly I)."""
     out = np.zeros((A.shape[0], B.shape[1]))
     for i in range(A.shape[0]):
         for k in range(A.shape[1]):
             a = A[i, k]
+            if a == 0.0:
+                continue
             for j in range(B.shape[1]):
                 out[i, j] += a * B[k, j]
     return out
