@@ -297,6 +297,29 @@ def test_the_one_box_left_where_the_tags_track_met_another_is_not_taken_while_al
     assert binding.counts["camera_tracks.bound"] == 1
 
 
+def test_a_binding_is_idle_only_while_a_frame_without_its_box_can_change_nothing():
+    """assign_detections skips the idle bindings of a frame's tags without a box (most tags,
+    out of a camera's view): idle must mean that allowed offers every box and observing no box
+    changes nothing."""
+    binding = TrackBinding(confirm_frames=3, release_misses=3, evidence_limit=1.5)
+    seen = FrameTracks([7], frozenset({7}))
+    assert binding.idle and binding.allowed(seen) is None  # never saw the tag
+    binding.observe(seen, 7, 0.5)
+    assert not binding.idle  # a streak to confirm
+    other = FrameTracks([8], frozenset({8}))  # track 7 ended, unmet
+    binding.allowed(other)
+    binding.observe(other, None)
+    assert binding.idle  # the streak is over and its track gone: nothing left to watch
+    for _ in range(3):
+        binding.observe(seen, 7, 0.5)
+    assert binding.track == 7 and not binding.idle  # bound: a frame without its box counts
+    met = FrameTracks([9], frozenset({9}), {9: frozenset({7, 8})})
+    binding.allowed(met)
+    binding.observe(met, None)
+    assert binding.track is None and not binding.idle  # released where it met another
+    assert _offered(binding, FrameTracks([9], frozenset({9}))) == [False]  # maybe hiding the tag
+
+
 def test_a_rival_box_where_the_best_one_is_does_not_make_the_frame_ambiguous():
     """Two people lined up along the camera's axis give two boxes at one place: either gives the
     same measurement, so the frame is used; a neighbour 0.6 m aside still makes it ambiguous."""

@@ -50,7 +50,8 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
     for row, tracker in enumerate(filters):
         if may_stop and tracker.camera_stopped(frame_id, views, row):
             offered[row] = False  # the camera's pose check stopped it: outside every gate
-        elif bindings[row] is not None and (allowed := bindings[row].allowed(tracks)) is not None:
+        elif ((binding := bindings[row]) is not None and not binding.idle
+              and (allowed := binding.allowed(tracks)) is not None):
             offered[row] = allowed
     radio_gates = [tracker.config.gate_camera_radio_chi2 if binding else 0.0
                    for tracker, binding in zip(filters, bindings)]
@@ -67,7 +68,7 @@ def assign_detections(trackers: Mapping[str, TagTracker], stamp: float, boxes: S
         column, binding = pairs.get(row), bindings[row]
         if column is None:
             tracker.counts["rejected_detections.unassigned"] += 1
-            if binding is None:
+            if binding is None or binding.idle:  # nothing for the binding to record
                 continue
         elif rivalled[row]:
             rivals = np.flatnonzero(spare[row])

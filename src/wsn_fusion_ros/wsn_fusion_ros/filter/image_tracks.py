@@ -325,6 +325,8 @@ class TrackBinding:
         ended_here = tracks.started_where(own) if own is not None else []
         if ended_here and not tracks.successors(own):
             self._contested.update(ended_here)
+        if self.track is None and own is not None and own not in tracks.live:
+            self._last_chosen = None  # it ended: no later frame starts tracks where it ended
         if self.track is not None and self.track in tracks.live:
             return tracks.id_array == self.track
         in_view = self._contested & tracks.id_set if self._contested else ()
@@ -333,6 +335,14 @@ class TrackBinding:
         allowed = tracks.id_array != next(iter(in_view))  # alone: not taken
         self.counts["rejected_detections.maybe_hiding_tag"] += int(np.count_nonzero(~allowed))
         return allowed
+
+    @property
+    def idle(self) -> bool:
+        """Whether a frame in which the tag has no box can change nothing: no track bound or
+        being confirmed, none to watch (a frame's `allowed` would be None, `observe` of no box
+        a no-op), so a camera's frames skip a binding that has never seen the tag or let it go."""
+        return (self.track is None and self._streak_track is None and self._last_chosen is None
+                and not self._contested)
 
     def observe(self, tracks: FrameTracks, chosen: int | None, radio_distance: float = 0.0
                 ) -> bool:
