@@ -338,9 +338,10 @@ class TrackBinding:
 
     @property
     def idle(self) -> bool:
-        """Whether a frame in which the tag has no box can change nothing: no track bound or
-        being confirmed, none to watch (a frame's `allowed` would be None, `observe` of no box
-        a no-op), so a camera's frames skip a binding that has never seen the tag or let it go."""
+        """Whether a frame without a box for the tag can change nothing (no track bound, none
+        being confirmed, none watched: `allowed` would offer every box, `observe` of no box does
+        nothing), so that assign_detections skips it: a binding that never saw the tag, or one
+        that let its track go."""
         return (self.track is None and self._streak_track is None and self._last_chosen is None
                 and not self._contested)
 
