@@ -25,6 +25,7 @@ BUNDLED = ("hallway_away", "hallway_towards", "hallway_tilted", "hallway_two_peo
 RANGE_ERRORS_OFF = {"range_errors.bias": "none", "range_errors.correlated_sigma": 0.0,
                     "range_errors.noise_window": 0, "range_errors.excess_huber_k": 0.0}
 SETTINGS = {"default": {}, "off": RANGE_ERRORS_OFF}
+LEARNED_SPREAD = 0.03  # m: sim.uwb's spread of the anchors' own delays
 
 
 def wsn_only(flat: Mapping, data: BagData, overrides: Mapping | None = None) -> dict:
@@ -47,18 +48,35 @@ def simulated(name: str, seed: int) -> tuple[dict, SimulatedRun]:
     return flat, simulate(scenario)
 
 
-def run_data(run: SimulatedRun, true_bias: str = "") -> BagData:
-    """A simulated run as evaluate reads it from a bag; with `true_bias` "link" each range less
-    its link's true bias, with "common" less the mean of its tag's link biases (a filter given
-    the truth, or only the part a common bias state can learn)."""
-    def bias(tag: str, anchor: str) -> float:
-        biases = run.range_biases[tag]
-        return {"": 0.0, "link": biases[anchor],
-                "common": sum(biases.values()) / len(biases)}[true_bias]
-    ranges = {tag: [dataclasses.replace(m, distance=m.distance - bias(tag, m.anchor_id))
-                    for m in ms] for tag, ms in run.ranges.items()}
+def run_data(run: SimulatedRun, biases: Mapping[str, Mapping[str, float]] | None = None
+             ) -> BagData:
+    """A simulated run as evaluate reads it from a bag; with `biases` ({tag: {anchor: m}}) each
+    range less its link's bias (a filter given the biases, with bias states off)."""
+    ranges = {tag: [dataclasses.replace(m, distance=m.distance - (biases or {}).get(tag, {})
+                                        .get(m.anchor_id, 0.0)) for m in ms]
+              for tag, ms in run.ranges.items()}
     truth = {tag: [(t, x, y) for t, x, y, _ in rows] for tag, rows in run.truth.items()}
     return BagData(ranges=ranges, truth=truth)
+
+
+def true_biases(run: SimulatedRun, mean: bool = False) -> dict[str, dict[str, float]]:
+    """Each link's true bias, or with `mean` the mean of its tag's links (the part a common
+    bias state can learn)."""
+    return {tag: ({anchor: sum(links.values()) / len(links) for anchor in links} if mean
+                  else dict(links)) for tag, links in run.range_biases.items()}
+
+
+def learned_biases(flat: Mapping, data: BagData, spread: float = LEARNED_SPREAD
+                   ) -> dict[str, dict[str, float]]:
+    """Each link's bias as the run itself tells it: the WSN-only filter's last estimate with a
+    bias state per anchor (prior: a common part and a `spread`, m). A bias is constant, so its
+    last estimate has seen every range (it is also the smoothed one)."""
+    config = build_config({**flat, "camera.enabled": False, "range_errors.bias": "per_anchor",
+                           "range_errors.bias_spread": spread}, require_camera=False)
+    learned: dict = {}
+    run_fusion(config, {}, data, range_errors=learned)
+    return {tag: {anchor: values["bias_m"] for anchor, values in filters["wsn"].items()}
+            for tag, filters in learned.items()}
 
 
 def sites(include_lias: bool = True) -> Iterator[tuple[str, dict, BagData]]:

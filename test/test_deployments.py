@@ -1,5 +1,6 @@
 """Sites unlike the paper's hallway (issue 25): the radio half with range errors as real UWB has
 them, no range judged by where the anchors are, and a range model that costs no accuracy."""
+import dataclasses
 import sys
 from functools import lru_cache
 from pathlib import Path
@@ -10,14 +11,19 @@ import pytest
 from wsn_fusion_ros.evaluation import load_bag
 from wsn_fusion_ros.filter.error_states import BIAS, OWN, SHARED
 from wsn_fusion_ros.filter.range_errors import CorrelationLearner, error_weights
+from wsn_fusion_ros.params import NODE_NAME, flatten
 from wsn_fusion_ros.sim import simulate as simulate_cli
 from wsn_fusion_ros.sim.deployments import CORRIDOR_ANCHORS, platform_walls
+from wsn_fusion_ros.sim.scenarios import SCENARIOS
+from wsn_fusion_ros.sim.simulate import scenario_params
+from wsn_fusion_ros.sim.simulation import simulate
 from wsn_fusion_ros.sim.uwb import (RANGE_LIMIT, Standing, UwbErrors, body_blocks, draw_ranges,
                                     wall_excess)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
-from deployment_matrix import RANGE_ERRORS_OFF, run_data, simulated, wsn_only  # noqa: E402
+from deployment_matrix import (RANGE_ERRORS_OFF, learned_biases, run_data,  # noqa: E402
+                               simulated, true_biases, wsn_only)
 
 
 SITES = ("corridor", "platform", "sparse")
@@ -49,8 +55,26 @@ def test_the_corridor_tag_50_m_from_a_2_m_cluster_is_tracked_honestly():
     far = max(np.hypot(x - 1.0, y - 0.9) for _, x, y, _ in run.truth["tag_1"])
     assert far > 50.0
     assert default["rmse_2d"] < 2.0 and default["nees_mean"] <= 4.0
-    given = wsn_only(flat, run_data(run, true_bias="link"), {"range_errors.bias": "none"})
+    given = wsn_only(flat, run_data(run, true_biases(run)), {"range_errors.bias": "none"})
     assert default["rmse_2d"] <= 1.05 * given["rmse_2d"]
+
+
+def test_per_anchor_biases_about_a_common_part_learn_what_the_anchors_differ_by():
+    """The sparse site with anchors whose own delays differ by 0.15 m (sim.uwb bias_spread):
+    biases per anchor about a common part learn the differences, which a common bias cannot."""
+    scenario = SCENARIOS["sparse"](1)
+    scenario = dataclasses.replace(scenario, uwb=dataclasses.replace(scenario.uwb,
+                                                                     bias_spread=0.15))
+    flat, run = flatten(scenario_params(scenario)[NODE_NAME]["ros__parameters"]), simulate(scenario)
+    data = run_data(run)
+    truth, learned = true_biases(run)["tag_1"], learned_biases(flat, data, spread=0.15)["tag_1"]
+    differences = np.array([truth[a] - learned[a] for a in truth])
+    spread = np.array(list(truth.values()))
+    assert np.std(differences) < 0.5 * np.std(spread)
+    common = wsn_only(flat, data)
+    per_anchor = wsn_only(flat, data, {"range_errors.bias": "per_anchor",
+                                       "range_errors.bias_spread": 0.15})
+    assert per_anchor["rmse_2d"] < 0.85 * common["rmse_2d"] and per_anchor["nees_mean"] <= 4.0
 
 
 def test_anchors_in_a_far_cluster_share_their_correlated_error_anchors_around_do_not():

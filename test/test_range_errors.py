@@ -160,6 +160,32 @@ def test_per_anchor_biases_are_learned_within_5_cm():
         assert learned[anchor]["bias_m"] == pytest.approx(truth, abs=0.05), anchor
 
 
+def test_per_anchor_biases_with_a_spread_share_a_common_part_in_their_prior():
+    def prior(**settings):
+        errors = ErrorStates(config(**settings).range_errors, ANCHORS)
+        return errors, [column - motion.STATE_DIM for column in errors.bias_column.values()]
+    errors, biases = prior(**{"range_errors.bias": "per_anchor", "range_errors.bias_sigma": 0.4,
+                              "range_errors.bias_spread": 0.05})
+    block = errors.prior_covariance[np.ix_(biases, biases)]
+    assert np.allclose(block, 0.4**2 + 0.05**2 * np.eye(len(ANCHORS)))
+    others = np.setdiff1d(np.arange(errors.dim), biases)
+    assert np.count_nonzero(errors.prior_covariance[np.ix_(others, biases)]) == 0
+    independent, biases = prior(**{"range_errors.bias": "per_anchor",
+                                   "range_errors.bias_sigma": 0.4})
+    assert np.allclose(independent.prior_covariance, np.diag(np.diag(independent.prior_covariance)))
+    tracker = TagTracker(config(**{"range_errors.bias": "per_anchor",
+                                   "range_errors.bias_spread": 0.05}), None)
+    run(tracker, walk(2.0, {}, 0.05, seed=3))
+    start = motion.STATE_DIM + np.array(biases)
+    assert tracker.P[start[0], start[1]] > 0.0  # learned together from the first range on
+
+
+def test_a_bias_spread_needs_per_anchor_biases():
+    with pytest.raises(ParamError, match=r"^range_errors.bias_spread: needs range_errors.bias "
+                                         r"per_anchor \(got 'common'\)"):
+        config(**{"range_errors.bias_spread": 0.05})
+
+
 def test_the_white_noise_is_learned_from_a_wrong_guess():
     tracker = TagTracker(config(**{"range_sigma": 0.6, "range_errors.bias": "none",
                                    "range_errors.correlated_sigma": 0.0}), None)

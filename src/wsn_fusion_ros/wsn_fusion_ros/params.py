@@ -145,6 +145,11 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("range_errors.bias_gain", float, 0.2, "share of its Kalman gain a range update "
               "gives the bias states (a partial update: 1 the full one; the covariance is exact "
               "for the gain used, module filter.range_errors)", _share),
+    ParamSpec("range_errors.bias_spread", float, 0.0, "with bias per_anchor: how far each "
+              "anchor's bias lies from the part all share (the tag's delay, sigma bias_sigma), "
+              "m: the biases' prior covariance is bias_sigma^2 for every pair plus "
+              "bias_spread^2 on the diagonal, for anchors whose own delays are calibrated to a "
+              "few cm (0: independent biases of sigma bias_sigma)", _non_negative, unit="m"),
     ParamSpec("range_errors.bias_walk", float, 0.0, "random-walk drift of a range bias, "
               "m/sqrt(s) (0: a constant bias)", _non_negative, unit="m/√s"),
     ParamSpec("range_errors.correlated_sigma", float, 0.18, "stationary standard deviation of "
@@ -369,6 +374,7 @@ class RangeErrorConfig:
     whiteness_memory: float = 5.0
     whiteness_gain: float = 15.0
     bias_gain: float = 0.2
+    bias_spread: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -501,6 +507,9 @@ def build_config(flat: Mapping[str, Any], require_camera: bool = True) -> Fusion
     cameras = (_camera_specs(flat, values) if camera else ())
     range_errors = RangeErrorConfig(**{f.split(".", 1)[1]: values[f] for f in values
                                        if f.startswith("range_errors.")})
+    if range_errors.bias_spread > 0.0 and range_errors.bias != "per_anchor":
+        raise ParamError("range_errors.bias_spread: needs range_errors.bias per_anchor (got "
+                         f"{range_errors.bias!r})")
     return FusionConfig(anchors=anchors, camera=camera, cameras=cameras, range_errors=range_errors,
                         registration=_registration(flat, values), **plain)
 

@@ -31,7 +31,8 @@ class ErrorStates:
     OWN); every anchor has as many. `own[k]` is the index of anchor k's own correlated error in
     `decay` and `noise` (-1 without), `shared` the shared one's (-1 without), `gain_share` the
     share of its gain each state takes in a range update (`bias_gain` for the biases, 1 for the
-    rest; module range_errors says why).
+    rest; module range_errors says why), `prior_covariance` the states' prior (diagonal, but
+    for per-anchor biases with a `bias_spread`: a part all share plus each anchor's own).
     With `lever_sigma` > 0 (m, their prior sigma) the two lever-arm states of module lever_arm
     follow, which no range includes (`lever`: the first one's column)."""
 
@@ -87,8 +88,13 @@ class ErrorStates:
         if self.bias != "none":
             self.gain_share[list(set(self.bias_column.values()))] = config.bias_gain
         table = np.array(states, dtype=float).reshape(-1, 3)
-        self.decay, self.noise, self.prior_variance = (np.ascontiguousarray(table[:, k])
-                                                       for k in range(3))
+        self.decay, self.noise = (np.ascontiguousarray(table[:, k]) for k in range(2))
+        self.prior_covariance = np.diag(table[:, 2])
+        if self.bias == "per_anchor" and config.bias_spread > 0.0:  # a common part and a spread
+            biases = [column - STATE_DIM for column in self.bias_column.values()]
+            self.prior_covariance[np.ix_(biases, biases)] = (config.bias_sigma**2
+                                                             + config.bias_spread**2
+                                                             * np.eye(len(biases)))
 
     def take(self, x: np.ndarray, P: np.ndarray, other: ErrorStates
              ) -> tuple[np.ndarray, np.ndarray]:
@@ -102,8 +108,8 @@ class ErrorStates:
         x, P = x[theirs], P[np.ix_(theirs, theirs)]
         if self.lever is None:
             return x, P
-        prior = self.prior_variance[self.lever - STATE_DIM:]
-        return np.concatenate([x, np.zeros(len(prior))]), block_diag(P, np.diag(prior))
+        prior = self.prior_covariance[self.lever - STATE_DIM:, self.lever - STATE_DIM:]
+        return np.concatenate([x, np.zeros(len(prior))]), block_diag(P, prior)
 
     @property
     def dim(self) -> int:

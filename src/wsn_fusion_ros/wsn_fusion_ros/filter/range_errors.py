@@ -4,7 +4,9 @@ A range from the tag to anchor a is modelled as d = |s - a| + b_a + c_a + w (Eq.
 - b_a, a bias of the anchor-tag link (antenna delay, an excess path through a wall), steady for
   minutes: a random walk with prior sigma `bias_sigma` (m) and drift `bias_walk` (m/sqrt(s)),
   either one state per anchor or one `common` to all anchors of the tag (the tag's antenna
-  delay; the anchors' differences then count as correlated error). A range moves a bias by
+  delay; the anchors' differences then count as correlated error); per anchor with a
+  `bias_spread`, the biases share the tag's part (sigma `bias_sigma`) and differ by the anchors'
+  own delays (sigma `bias_spread`) in their prior covariance. A range moves a bias by
   `bias_gain` of its Kalman gain only (a partial update, ekf.joseph_scalar_shared): where the
   geometry leaves the bias nearly unobservable (anchors to one side, or nearly in a line) a
   full update lets the bias follow each small misfit of the ranges and trade it against the

@@ -18,6 +18,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 from numba import njit
+from scipy.linalg import block_diag
 
 from people_detector.detections import Box
 
@@ -414,8 +415,8 @@ class TagTracker:
         else:
             return None
         self.x = np.concatenate([[position[0], 0.0, position[1], 0.0], np.zeros(self.errors.dim)])
-        self.P = np.diag(np.concatenate([[0.0, cfg.initial_sigma_velocity**2] * 2,
-                                         self.errors.prior_variance]))
+        self.P = block_diag(np.diag([0.0, cfg.initial_sigma_velocity**2] * 2),
+                            self.errors.prior_covariance)
         self.P[np.ix_([0, 2], [0, 2])] = position_cov
         self.stamp = stamp
         for m in first[-cfg.window_size:]:
