@@ -10,7 +10,7 @@ import argparse
 from deployment_matrix import (LEARNED_SPREAD, RANGE_ERRORS_OFF, learned_biases, run_data,
                                simulated, sites, true_biases, wsn_only)
 
-SPREAD_M = 0.05  # the spread no site of the matrix loses more than 0.5 % by
+SPREAD_M = 0.05  # m: no site of the matrix is more than 0.4 % worse at it than the default
 SPREAD = {"range_errors.bias": "per_anchor", "range_errors.bias_spread": SPREAD_M}
 
 
