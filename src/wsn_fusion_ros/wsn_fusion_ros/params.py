@@ -148,8 +148,8 @@ SCHEMA: tuple[ParamSpec, ...] = (
     ParamSpec("range_errors.bias_spread", float, 0.0, "with bias per_anchor: how far each "
               "anchor's bias lies from the part all share (the tag's delay, sigma bias_sigma), "
               "m: the biases' prior covariance is bias_sigma^2 for every pair plus "
-              "bias_spread^2 on the diagonal, for anchors whose own delays are calibrated to a "
-              "few cm (0: independent biases of sigma bias_sigma)", _non_negative, unit="m"),
+              "bias_spread^2 on the diagonal: anchors whose own delays differ by about this much "
+              "(0: independent biases of sigma bias_sigma)", _non_negative, unit="m"),
     ParamSpec("range_errors.bias_walk", float, 0.0, "random-walk drift of a range bias, "
               "m/sqrt(s) (0: a constant bias)", _non_negative, unit="m/√s"),
     ParamSpec("range_errors.correlated_sigma", float, 0.18, "stationary standard deviation of "
