@@ -105,6 +105,39 @@ def test_ransac_and_refinement_recover_the_pose_among_other_people():
     assert z @ np.linalg.solve(fit.covariance, z) < 30.0  # 6 dof: the covariance is honest
 
 
+def test_seated_passengers_facing_one_way_widen_the_covariance_as_much_as_they_bias_the_pose():
+    """Four passengers sit still, each 0.15 m along +y from their tag (the tag in a hand, all
+    facing one way), beside one walker. The fit takes the carry offset as fresh noise in every
+    sighting, so the pose moves; the offset each stand keeps throughout is in the covariance."""
+    position = np.array([1.0, -2.0, 3.0])
+    orientation = look_at_orientation(position, (2.0, 8.0, 0.0))
+    camera = CameraModel.from_pose(K, np.zeros(5), position, orientation)
+    rng = np.random.default_rng(11)
+    walker = _walk_sightings(camera, rng, people=1, radio_sigma=0.05)
+    seated = np.array([[0.5, 5.0, 0.0], [3.5, 6.0, 0.0], [1.0, 9.0, 0.0], [3.0, 11.0, 0.0]])
+    carriers = seated + [0.0, 0.15, 0.0]
+    feet, _ = camera.project(carriers)
+    head, _ = camera.project(carriers + [0.0, 0.0, 1.75])
+    spread = np.diag([0.05**2 + 0.15**2] * 2 + [0.0])  # as calibrate_camera has it standing
+    sightings = []
+    for walking in walker:  # every frame: the walker's box and the four seated ones
+        pixels = np.vstack([walking.pixels, 0.5 * (feet + head) + rng.normal(0.0, 1.0, (4, 2))])
+        boxes = dict(pixels=pixels, heights=np.concatenate([walking.heights, feet[:, 1] - head[:, 1]]),
+                     image_tracks=np.arange(1, 6))
+        sightings.append(walking._replace(**boxes))
+        sightings += [Sighting(walking.stamp, f"seated_{n}", tag, spread, np.zeros((2, 2)),
+                               **boxes) for n, tag in enumerate(seated)]
+
+    def chi2(standing_offset: float) -> float:
+        fit = refine_pose(K, sightings, camera.world_from_optical, position,
+                          BoxModel(1.75, 1.0, 0.07, standing_offset))
+        z = np.concatenate([fit.position - position, (Rotation.from_quat(fit.orientation) *
+                                                      Rotation.from_quat(orientation).inv()).as_rotvec()])
+        assert np.linalg.norm(z[:3]) > 0.03  # the seated passengers moved the pose
+        return float(z @ np.linalg.solve(fit.covariance, z))
+    assert chi2(0.15) < 16.8 < chi2(0.0)  # 6 dof, 99 %: honest only with the stands' offsets
+
+
 def test_a_neighbour_seen_where_the_tag_is_hidden_is_not_taken_for_the_tag():
     """Every third frame the tag's person is hidden and only a neighbour 1 m to their side is
     seen: each of those boxes is within the radio's gate (0.3 m noise), but the neighbour's

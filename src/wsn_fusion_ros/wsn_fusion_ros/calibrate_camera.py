@@ -225,10 +225,11 @@ def _lens(data: BagData, camera_frame: str) -> CameraModel:
 
 
 def box_model(settings: CameraConfig) -> BoxModel:
-    """How boxes are taken: the params' person and detector, and the fused filter's prior on
-    the lever arm (lever_arm_sigma 0, not learned there: held at zero here)."""
+    """How boxes are taken: the params' person and detector, the fused filter's prior on the
+    lever arm (lever_arm_sigma 0, not learned there: held at zero here) and the carry offset
+    while standing (sigma_tag_offset)."""
     return BoxModel(settings.person_height, settings.sigma_pixels,
-                    max(settings.lever_arm_sigma, FIXED_LEVER_ARM_M))
+                    max(settings.lever_arm_sigma, FIXED_LEVER_ARM_M), settings.sigma_tag_offset)
 
 
 def _gates(lens: CameraModel, sightings: list[Sighting], settings: CameraConfig

@@ -14,7 +14,10 @@ unknown. The pose is found in two steps:
    tags anew at each pass, by how near each box's image track (module filter.image_tracks)
    stays to the tag; from the third pass on, a track that strays is not the tag's. The pose's
    covariance is the Gauss-Newton one with the radio errors eliminated (Schur complement),
-   inflated by the residuals' correlation in time.
+   inflated by the residuals' correlation in time, plus what the carriers' offsets from their
+   tags while standing do to the pose: each stand keeps one offset throughout (the tag in a
+   hand, the person facing one way), which the fit takes as fresh noise in every sighting (a
+   Schmidt consider term, `stand_covariance`).
 """
 from __future__ import annotations
 
@@ -23,7 +26,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 from scipy.optimize import least_squares, linear_sum_assignment
-from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse import coo_matrix, csc_matrix, csr_matrix
 from scipy.spatial.transform import Rotation
 
 from ..filter.camera import CameraModel
@@ -48,6 +51,7 @@ PASS_EVALUATIONS = 200  # a fit converges in 20 (hallway, crowd); boxes that fit
 LOOSE_PASSES = 2  # the first passes take any box near the tag: the first pose is rough
 MIN_USED = 6  # sightings below which the pose is not fitted
 ROBUST_SCALE = 2.0  # whitened residual beyond which soft-L1 turns linear
+STAND_GAP_S = 2.0  # s without a sighting of the tag that ends a stand (it may turn meanwhile)
 
 
 class Hypothesis(NamedTuple):
@@ -286,11 +290,13 @@ class BoxModel(NamedTuple):
     the detector's box heights agree, 1.04 +- 0.14 on real footage, DESIGN.md 7b: the pose is
     fitted to the centres; the heights only screen hypotheses.) The person stands where the tag
     is plus the tag's lever arm (module filter.lever_arm: ahead and left of the walking
-    direction, one per tag, a prior of `lever_arm_prior` m on each)."""
+    direction, one per tag, a prior of `lever_arm_prior` m on each); standing, `standing_offset`
+    away in a direction it keeps through the stand (module docstring)."""
 
     person_height: float  # m
     sigma_pixels: float
     lever_arm_prior: float  # m
+    standing_offset: float = 0.15  # m: sigma of the carrier's offset from a standing tag, per axis
 
 
 class Problem:
@@ -442,9 +448,11 @@ def _fit(problem: Problem, params: np.ndarray, chosen: list[int | None]) -> Pose
         tracks = [problem.sightings[i].track for i in rows]
         scale = max(correlation_inflation(boxes, tracks),
                     correlation_inflation(radio[rows], tracks))
-        pose = _marginal(fit.jac, problem.globals)
-        if pose is not None:
-            covariance = pose[POSE, POSE] * scale
+        schur = _schur(fit.jac, problem.globals)
+        if schur is not None:
+            covariance = schur.covariance[POSE, POSE] * scale + stand_covariance(
+                fit.jac, schur, problem.globals, 2 * len(rows),
+                stands(problem.sightings, rows), problem.model.standing_offset)
     return PoseFit(params[:3].copy(), Rotation.from_rotvec(params[3:6]).as_quat(), covariance,
                    len(used), rmse, chosen,
                    params[LEVER_ARMS:problem.globals].reshape(-1, 2).copy())
@@ -456,9 +464,19 @@ def _free(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.full(len(params), -np.inf), np.full(len(params), np.inf)
 
 
-def _marginal(jacobian, globals_: int) -> np.ndarray | None:
-    """Covariance of the first `globals_` parameters, the rest (2x2 blocks that only interact
-    with themselves and the globals) eliminated by the Schur complement; None when singular."""
+class Schur(NamedTuple):
+    """The normal equations J^T J of a fit, the per-sighting 2x2 blocks eliminated: the
+    globals' covariance, the globals-by-locals block and the locals' inverted blocks."""
+
+    covariance: np.ndarray  # (g, g)
+    across: np.ndarray  # (g, n, 2)
+    local_inverse: np.ndarray  # (n, 2, 2)
+
+
+def _schur(jacobian, globals_: int) -> Schur | None:
+    """The normal equations for the first `globals_` parameters, the rest (2x2 blocks that
+    only interact with themselves and the globals) eliminated by the Schur complement; None
+    when singular."""
     H = csr_matrix(jacobian.T @ jacobian)
     Hgg = H[:globals_, :globals_].toarray()
     Hgl = H[:globals_, globals_:].toarray()
@@ -467,12 +485,55 @@ def _marginal(jacobian, globals_: int) -> np.ndarray | None:
     local = np.zeros((n, 2, 2))
     local[:, 0, 0], local[:, 1, 1] = diagonal[0::2], diagonal[1::2]
     local[:, 0, 1] = local[:, 1, 0] = beside[0::2]
-    blocks = Hgl.reshape(globals_, n, 2)
-    reduced = Hgg - np.einsum("gni,nij,hnj->gh", blocks, np.linalg.inv(local), blocks,
+    blocks, inverse = Hgl.reshape(globals_, n, 2), np.linalg.inv(local)
+    reduced = Hgg - np.einsum("gni,nij,hnj->gh", blocks, inverse, blocks,
                               optimize=True)  # pairwise, as a matrix product: 20x faster
     if np.linalg.cond(reduced) > 1e12:
         return None
-    return np.linalg.inv(reduced)
+    return Schur(np.linalg.inv(reduced), blocks, inverse)
+
+
+def stands(sightings: Sequence[Sighting], rows: np.ndarray) -> list[np.ndarray]:
+    """The stands among the sightings whose boxes were used (`rows`): per tag, runs of
+    sightings while standing (no walking frame), ended by walking or STAND_GAP_S without a
+    sighting; each as the indices of its sightings."""
+    runs: list[list[int]] = []
+    last: dict[str, tuple[float, int]] = {}  # per tag: its last used sighting's stamp, run
+    for i in sorted(rows, key=lambda i: (sightings[i].track, sightings[i].stamp)):
+        s = sightings[i]
+        stamp, run = last.get(s.track, (-np.inf, -1))
+        if s.walking_frame.any():
+            run = -1
+        elif run < 0 or s.stamp - stamp > STAND_GAP_S:
+            run = len(runs)
+            runs.append([i])
+        else:
+            runs[run].append(i)
+        last[s.track] = (s.stamp, run)
+    return [np.array(run) for run in runs]
+
+
+def stand_covariance(jacobian, schur: Schur, globals_: int, box_rows: int,
+                     runs: Sequence[np.ndarray], sigma: float) -> np.ndarray:
+    """The pose covariance (6 x 6) that offsets of sigma `sigma` (m, per axis), one through each
+    stand (`runs`: sighting indices), give the fit (Schmidt's consider covariance). An offset
+    moves the stand's box residuals (the first `box_rows` rows) as its sightings' radio errors
+    (columns globals_ + 2 i, + 1) would; the fit's linear response, -(J^T J)^-1 J^T dr, moves
+    the pose."""
+    J = csc_matrix(jacobian)
+    n = schur.local_inverse.shape[0]
+    covariance = np.zeros((6, 6))
+    for run in runs:
+        shift = np.zeros((J.shape[0], 2))
+        for axis in range(2):
+            shift[:, axis] = np.asarray(J[:, globals_ + 2 * run + axis].sum(axis=1)).ravel()
+        shift[box_rows:] = 0.0
+        b = np.asarray(J.T @ shift)
+        b_global, b_local = b[:globals_], b[globals_:].reshape(n, 2, 2)
+        response = schur.covariance @ (b_global - np.einsum(
+            "gni,nij,njk->gk", schur.across, schur.local_inverse, b_local))
+        covariance += sigma**2 * response[POSE] @ response[POSE].T
+    return covariance
 
 
 def correlation_inflation(white: np.ndarray, tracks: Sequence[str], max_lag: int = 50) -> float:
