@@ -26,7 +26,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 from scipy.optimize import least_squares, linear_sum_assignment
-from scipy.sparse import coo_matrix, csc_matrix, csr_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.spatial.transform import Rotation
 
 from ..filter.camera import CameraModel
@@ -520,20 +520,22 @@ def stand_covariance(jacobian, schur: Schur, globals_: int, box_rows: int,
     moves the stand's box residuals (the first `box_rows` rows) as its sightings' radio errors
     (columns globals_ + 2 i, + 1) would; the fit's linear response, -(J^T J)^-1 J^T dr, moves
     the pose."""
-    J = csc_matrix(jacobian)
+    if not runs:
+        return np.zeros((6, 6))
     n = schur.local_inverse.shape[0]
-    covariance = np.zeros((6, 6))
-    for run in runs:
-        shift = np.zeros((J.shape[0], 2))
-        for axis in range(2):
-            shift[:, axis] = np.asarray(J[:, globals_ + 2 * run + axis].sum(axis=1)).ravel()
-        shift[box_rows:] = 0.0
-        b = np.asarray(J.T @ shift)
-        b_global, b_local = b[:globals_], b[globals_:].reshape(n, 2, 2)
-        response = schur.covariance @ (b_global - np.einsum(
-            "gni,nij,njk->gk", schur.across, schur.local_inverse, b_local))
-        covariance += sigma**2 * response[POSE] @ response[POSE].T
-    return covariance
+    sightings = np.concatenate(runs)
+    stand = np.repeat(np.arange(len(runs)), [len(run) for run in runs])
+    offsets = coo_matrix((np.ones(2 * len(sightings)),  # radio error column -> stand offset
+                          (np.concatenate([2 * sightings, 2 * sightings + 1]),
+                           np.concatenate([2 * stand, 2 * stand + 1]))),
+                         shape=(2 * n, 2 * len(runs))).tocsr()
+    J = csr_matrix(jacobian)
+    shift = (J[:box_rows, globals_:] @ offsets).toarray()
+    b = np.asarray(J[:box_rows].T @ shift)
+    b_global, b_local = b[:globals_], b[globals_:].reshape(n, 2, -1)
+    response = schur.covariance[POSE] @ (b_global - np.einsum(
+        "gni,nij,njk->gk", schur.across, schur.local_inverse, b_local, optimize=True))
+    return sigma**2 * response @ response.T
 
 
 def correlation_inflation(white: np.ndarray, tracks: Sequence[str], max_lag: int = 50) -> float:
