@@ -17,7 +17,7 @@ from wsn_fusion_ros.evaluation import BagData, load_bag, metrics, run_fusion
 from wsn_fusion_ros.params import NODE_NAME, build_config, flatten, load_params_file
 from wsn_fusion_ros.sim.scenarios import SCENARIOS
 from wsn_fusion_ros.sim.simulate import scenario_params
-from wsn_fusion_ros.sim.simulation import SimulatedRun, simulate
+from wsn_fusion_ros.sim.simulation import Scenario, SimulatedRun, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 BUNDLED = ("hallway_away", "hallway_towards", "hallway_tilted", "hallway_two_people",
@@ -41,9 +41,10 @@ def wsn_only(flat: Mapping, data: BagData, overrides: Mapping | None = None) -> 
                          if k.startswith("rejected_ranges.")}}
 
 
-def simulated(name: str, seed: int) -> tuple[dict, SimulatedRun]:
-    """A scenario's flat params and its run, drawn in process."""
-    scenario = SCENARIOS[name](seed)
+def simulated(name: str | Scenario, seed: int = 1) -> tuple[dict, SimulatedRun]:
+    """A scenario's flat params and its run, drawn in process (`name`: a scenario's name, then
+    `seed`, or the Scenario itself)."""
+    scenario = SCENARIOS[name](seed) if isinstance(name, str) else name
     flat = flatten(scenario_params(scenario)[NODE_NAME]["ros__parameters"])
     return flat, simulate(scenario)
 

@@ -11,12 +11,9 @@ import pytest
 from wsn_fusion_ros.evaluation import load_bag
 from wsn_fusion_ros.filter.error_states import BIAS, OWN, SHARED
 from wsn_fusion_ros.filter.range_errors import CorrelationLearner, error_weights
-from wsn_fusion_ros.params import NODE_NAME, flatten
 from wsn_fusion_ros.sim import simulate as simulate_cli
 from wsn_fusion_ros.sim.deployments import CORRIDOR_ANCHORS, platform_walls
 from wsn_fusion_ros.sim.scenarios import SCENARIOS
-from wsn_fusion_ros.sim.simulate import scenario_params
-from wsn_fusion_ros.sim.simulation import simulate
 from wsn_fusion_ros.sim.uwb import (RANGE_LIMIT, Standing, UwbErrors, body_blocks, draw_ranges,
                                     wall_excess)
 
@@ -65,7 +62,7 @@ def test_per_anchor_biases_about_a_common_part_learn_what_the_anchors_differ_by(
     scenario = SCENARIOS["sparse"](1)
     scenario = dataclasses.replace(scenario, uwb=dataclasses.replace(scenario.uwb,
                                                                      bias_spread=0.15))
-    flat, run = flatten(scenario_params(scenario)[NODE_NAME]["ros__parameters"]), simulate(scenario)
+    flat, run = simulated(scenario)
     data = run_data(run)
     truth, learned = true_biases(run)["tag_1"], learned_biases(flat, data, spread=0.15)["tag_1"]
     differences = np.array([truth[a] - learned[a] for a in truth])
